@@ -1,0 +1,5 @@
+import sys
+
+from vids.cli import main
+
+sys.exit(main())

@@ -1,0 +1,142 @@
+"""Reading and writing traces (CSV, Parquet), validated on read, atomic on write.
+
+Every write goes to a temporary file in the destination's directory, is flushed
+and fsynced, and is then renamed onto the final name (:func:`os.replace`), so a
+crash never leaves a half-written file under the final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import os
+import tempfile
+from pathlib import Path
+from typing import Callable, Iterator
+
+import pandas as pd
+
+from vids.errors import InputError
+from vids.trace.schema import validate_trace
+
+CSV_SUFFIXES = {".csv", ".txt"}
+PARQUET_SUFFIXES = {".parquet", ".pq"}
+
+
+def _kind(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix in CSV_SUFFIXES:
+        return "csv"
+    if suffix in PARQUET_SUFFIXES:
+        return "parquet"
+    raise InputError(f"unknown trace format {suffix!r}: use .csv or .parquet", file=str(path))
+
+
+def read_table(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a CSV or Parquet table without schema checks; format errors are InputError."""
+    p = Path(path)
+    src = str(p)
+    kind = _kind(p)
+    if not p.exists():
+        raise InputError("no such file", file=src)
+    if p.is_dir():
+        raise InputError("is a directory, not a trace file", file=src)
+    if p.stat().st_size == 0:
+        raise InputError("empty file", file=src)
+    if kind == "parquet":
+        try:
+            import pyarrow.parquet as pq
+
+            return pq.read_table(p).to_pandas()
+        except Exception as exc:  # pyarrow raises many types for broken files
+            raise InputError(f"not a readable Parquet file ({type(exc).__name__}: {str(exc)[:80]})", file=src) from None
+    raw = p.read_bytes()
+    if b"\x00" in raw[:65536]:
+        raise InputError("binary data in a CSV file (NUL byte)", file=src)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte {exc.start})", file=src) from None
+    lines = text.splitlines()
+    if not lines or not lines[0].strip():
+        raise InputError("empty file: no header row", file=src)
+    header = next(csv.reader([lines[0]]))
+    header = [h.strip() for h in header]
+    seen: set[str] = set()
+    for h in header:
+        if h in seen:
+            raise InputError("duplicated column", file=src, column=h)
+        seen.add(h)
+    width = len(header)
+    for i, line in enumerate(lines[1:], start=1):
+        if line.strip() == "":
+            continue
+        n = len(next(csv.reader([line])))
+        if n != width:
+            raise InputError(f"{n} fields where the header has {width} (truncated or malformed line)", file=src, row=i)
+    try:
+        df = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False, skip_blank_lines=True)
+    except Exception as exc:
+        raise InputError(f"malformed CSV ({str(exc)[:80]})", file=src) from None
+    df.columns = header
+    return df.replace({"": None, "nan": None, "NaN": None, "NA": None})
+
+
+def read_trace(path: str | os.PathLike) -> pd.DataFrame:
+    """Read and validate a trace (CSV with header, or Parquet).
+
+    Raises :class:`vids.errors.InputError` naming file, column and row on any
+    violation of the schema in DESIGN.md.
+    """
+    table = read_table(path)
+    if _kind(Path(path)) == "parquet":
+        for name in table.columns:
+            dtype = table[name].dtype
+            if name in ("t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel", "attack") and not (
+                pd.api.types.is_numeric_dtype(dtype) or pd.api.types.is_bool_dtype(dtype)
+            ):
+                raise InputError(f"Parquet column has type {dtype}, expected a number", file=str(path), column=str(name))
+    return validate_trace(table, source=str(path))
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    final = Path(path)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp_path, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def atomic_write(path: str | os.PathLike, writer: Callable[[Path], None]) -> None:
+    """Call ``writer(tmp_path)`` and move the result onto ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        writer(tmp)
+
+
+def write_table(df: pd.DataFrame, path: str | os.PathLike) -> None:
+    """Write any table as CSV or Parquet (by extension), atomically."""
+    kind = _kind(Path(path))
+    if kind == "csv":
+        atomic_write(path, lambda p: df.to_csv(p, index=False, float_format="%.9g"))
+    else:
+        atomic_write(path, lambda p: df.to_parquet(p, index=False))
+
+
+def write_trace(trace: pd.DataFrame, path: str | os.PathLike) -> None:
+    """Validate ``trace`` and write it as CSV or Parquet (by extension), atomically."""
+    write_table(validate_trace(trace, source=str(path)), path)
