@@ -1,0 +1,153 @@
+"""Evaluation of a detector run over one or many traces: the JSON result.
+
+Result schema ``vids.evaluation/1`` (all rates are per sample, pooled over the
+traces; ``null`` where a denominator is zero)::
+
+    {
+      "schema": "vids.evaluation/1",
+      "method": str, "gamma": float, "threshold": float,   # t1 the detector ran with
+      "traces": [{"name": str, "samples": int, "attacked": int, "changed": int}],
+      "samples": int, "attacked_samples": int, "changed_samples": int,
+      "at_threshold": Confusion,            # tp, fp, tn, fn, tp_rate, fn_rate, fp_rate, tn_rate, precision, f1
+      "events": Events,                     # pulses, observable_pulses, detected_observable_pulses,
+                                            # detected_fraction, median_delay_s, false_alarms,
+                                            # attack_free_hours, false_alarms_per_hour
+      "oracle": Confusion,                  # alarm == the samples the attack changed
+      "oracle_f1": float | null,
+      "sweep": {"thresholds": [...], "tp_rate": [...], "fn_rate": [...],
+                "fp_rate": [...], "tn_rate": [...], "f1": [...]},
+      "optimal": {"threshold": float, "confusion": Confusion, "events": Events}
+    }
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from vids.evaluate.events import Pulse, false_alarms, pulse_events, summarise, FalseAlarms
+from vids.evaluate.metrics import Confusion
+from vids.evaluate.oracle import changed_samples
+from vids.evaluate.sweep import Sweep, auto_thresholds, sweep
+
+SCHEMA = "vids.evaluation/1"
+
+
+@dataclass(frozen=True)
+class Run:
+    """One trace and the detector's verdicts on it."""
+
+    name: str
+    trace: pd.DataFrame
+    verdicts: pd.DataFrame
+
+
+@dataclass
+class Evaluation:
+    method: str
+    gamma: float
+    threshold: float
+    per_trace: list[dict]
+    at_threshold: Confusion
+    events: dict
+    oracle: Confusion
+    sweep: Sweep
+    optimal_events: dict
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def oracle_f1(self) -> float:
+        return self.oracle.f1
+
+    @property
+    def optimal(self) -> Confusion:
+        return self.sweep.confusion(self.sweep.best)
+
+    @property
+    def optimal_threshold(self) -> float:
+        return float(self.sweep.thresholds[self.sweep.best])
+
+    def to_dict(self) -> dict:
+        of1 = self.oracle.f1
+        return {
+            "schema": SCHEMA,
+            "method": self.method,
+            "gamma": self.gamma,
+            "threshold": self.threshold,
+            "traces": self.per_trace,
+            "samples": sum(p["samples"] for p in self.per_trace),
+            "attacked_samples": sum(p["attacked"] for p in self.per_trace),
+            "changed_samples": sum(p["changed"] for p in self.per_trace),
+            "at_threshold": self.at_threshold.to_dict(),
+            "events": self.events,
+            "oracle": self.oracle.to_dict(),
+            "oracle_f1": None if np.isnan(of1) else of1,
+            "sweep": self.sweep.to_dict(),
+            "optimal": {
+                "threshold": self.optimal_threshold,
+                "confusion": self.optimal.to_dict(),
+                "events": self.optimal_events,
+            },
+            **self.extra,
+        }
+
+
+def _labels(trace: pd.DataFrame) -> np.ndarray:
+    return trace["attack"].to_numpy().astype(bool) if "attack" in trace else np.zeros(len(trace), bool)
+
+
+def _events(runs: Sequence[Run], alarms: Sequence[np.ndarray], changed: Sequence[np.ndarray]) -> dict:
+    pulses: list[Pulse] = []
+    fa = FalseAlarms(0, 0.0)
+    for run, alarm, ch in zip(runs, alarms, changed):
+        t = run.trace["t"].to_numpy(float)
+        lab = _labels(run.trace)
+        pulses += pulse_events(t, lab, ch, alarm)
+        f = false_alarms(t, lab, alarm)
+        fa = FalseAlarms(fa.count + f.count, fa.hours + f.hours)
+    return summarise(pulses, fa).to_dict()
+
+
+def evaluate_runs(
+    runs: Sequence[Run],
+    gamma: float,
+    threshold: float,
+    method: str = "",
+    thresholds: np.ndarray | None = None,
+    sigmas: Mapping[str, float] | None = None,
+) -> Evaluation:
+    """Pool per-sample and event metrics over ``runs``; sweep ``t1``.
+
+    ``threshold`` is the t1 the verdicts' ``alarm`` column was computed with;
+    the sweep recomputes alarms from ``s1``/``s2`` (they do not depend on t1).
+    """
+    if not runs:
+        raise ValueError("nothing to evaluate")
+    labels = [_labels(r.trace) for r in runs]
+    changed = [changed_samples(r.trace, sigmas) if lab.any() else np.zeros(len(lab), bool) for r, lab in zip(runs, labels)]
+    alarms = [r.verdicts["alarm"].to_numpy().astype(bool) for r in runs]
+    y = np.concatenate(labels)
+    s1 = np.concatenate([r.verdicts["s1"].to_numpy(float) for r in runs])
+    s2 = np.concatenate([r.verdicts["s2"].to_numpy(float) for r in runs])
+    th = auto_thresholds(y, s1, s2, gamma) if thresholds is None else np.asarray(thresholds, float)
+    sw = sweep(y, s1, s2, th, gamma)
+    t_best = float(sw.thresholds[sw.best])
+    best_alarms = [(np.abs(r.verdicts["s1"].to_numpy(float)) > t_best) & (r.verdicts["s2"].to_numpy(float) > gamma * t_best) for r in runs]
+    per_trace = [
+        {"name": r.name, "samples": len(r.trace), "attacked": int(lab.sum()), "changed": int(ch.sum())}
+        for r, lab, ch in zip(runs, labels, changed)
+    ]
+    return Evaluation(
+        method=method,
+        gamma=float(gamma),
+        threshold=float(threshold),
+        per_trace=per_trace,
+        at_threshold=Confusion.from_arrays(y, np.concatenate(alarms)),
+        events=_events(runs, alarms, changed),
+        oracle=Confusion.from_arrays(y, np.concatenate(changed)),
+        sweep=sw,
+        optimal_events=_events(runs, best_alarms, changed),
+    )
