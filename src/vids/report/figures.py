@@ -1,0 +1,114 @@
+"""The paper's figures as PNG (Agg backend; plotting is kept apart from computing).
+
+* ``fig2_<attack>.png`` -- residual with the windowed sum, the windowed spread and
+  the alarm state over time, KF beside UKF + MLP (paper Fig. 2);
+* ``fig3_<attack>.png`` -- TP/FP/TN/FN rates against the threshold (Fig. 3);
+* ``fig4_<attack>.png`` -- F1 against the threshold (Fig. 4).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vids.report.protocol import METHODS
+from vids.report.tables import LABEL
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    from vids.trace import atomic_write
+
+    atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=110, bbox_inches="tight"))
+    return path
+
+
+def figure_residuals(examples: dict, attack: str, path: Path) -> Path:
+    plt = _plt()
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+    for col, method in enumerate(METHODS):
+        trace, verdicts, t1, gamma = examples[(attack, method)]
+        t = verdicts["t"].to_numpy(float)
+        ax = axes[0, col]
+        ax.plot(t, verdicts["r_accel"], lw=0.7, color="0.5", label="accel residual")
+        ax.plot(t, verdicts["s1"], lw=1.0, color="C0", label="s1 (window sum)")
+        ax.axhline(t1, color="C3", ls="--", lw=0.8, label="±t1")
+        ax.axhline(-t1, color="C3", ls="--", lw=0.8)
+        ax.set_title(f"{LABEL[method]} ({chr(97 + col)}1-{chr(97 + col)}3)")
+        ax.legend(loc="upper left", fontsize=7)
+        ax = axes[1, col]
+        ax.plot(t, verdicts["s2"], lw=1.0, color="C1", label="s2 (window spread)")
+        ax.axhline(gamma * t1, color="C3", ls="--", lw=0.8, label="t2 = γ t1")
+        ax.set_yscale("symlog", linthresh=max(gamma * t1, 1e-6))
+        ax.legend(loc="upper left", fontsize=7)
+        ax = axes[2, col]
+        alarm = (np.abs(verdicts["s1"]) > t1) & (verdicts["s2"] > gamma * t1)
+        ax.fill_between(t, 0, trace["attack"], step="post", color="C3", alpha=0.25, label="attack (truth)")
+        ax.step(t, alarm.astype(int), where="post", color="C0", lw=0.9, label="alarm")
+        ax.set_ylim(-0.1, 1.2)
+        ax.set_xlabel("t [s]")
+        ax.legend(loc="upper left", fontsize=7)
+    fig.suptitle(f"{attack}: residuals, window statistics and alarms at the F1-optimal t1")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def figure_rates(sweeps: dict, attack: str, path: Path) -> Path:
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for ax, method in zip(axes, METHODS):
+        d = sweeps[(attack, method)].to_dict()
+        th = np.array(d["thresholds"])
+        for key, lab in (("tp_rate", "TP"), ("fp_rate", "FP"), ("tn_rate", "TN"), ("fn_rate", "FN")):
+            ax.plot(th, np.array(d[key], dtype=float), label=lab)
+        ax.set_xscale("log")
+        ax.set_xlabel("threshold t1")
+        ax.set_ylabel("rate")
+        ax.set_title(LABEL[method])
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{attack}: per-sample rates against the threshold")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def figure_f1(sweeps: dict, attack: str, path: Path) -> Path:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for method in METHODS:
+        sw = sweeps[(attack, method)]
+        f1 = sw.f1
+        line, = ax.plot(sw.thresholds, f1, label=LABEL[method])
+        k = sw.best
+        ax.plot(sw.thresholds[k], f1[k], "o", color=line.get_color())
+        ax.annotate(f"{f1[k]:.3f} @ {sw.thresholds[k]:.3g}", (sw.thresholds[k], f1[k]), fontsize=8,
+                    textcoords="offset points", xytext=(5, 5))
+    ax.set_xscale("log")
+    ax.set_xlabel("threshold t1 (each method on its own residual scale)")
+    ax.set_ylabel("F1")
+    ax.set_ylim(0, 1.05)
+    ax.legend()
+    ax.set_title(f"{attack}: F1 against the threshold")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def write_figures(data: dict, out: Path) -> list[Path]:
+    attacks = sorted({a for a, _ in data["sweeps"]})
+    paths = []
+    for attack in attacks:
+        paths.append(figure_residuals(data["examples"], attack, out / f"fig2_{attack}.png"))
+        paths.append(figure_rates(data["sweeps"], attack, out / f"fig3_{attack}.png"))
+        paths.append(figure_f1(data["sweeps"], attack, out / f"fig4_{attack}.png"))
+    return paths

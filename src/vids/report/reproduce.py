@@ -1,0 +1,159 @@
+"""``vids reproduce``: the paper end to end on the embedded simulator.
+
+simulate (attack-free training drives) -> train (MLP + KF physics, calibrated
+thresholds) -> simulate attacked and normal drives -> detect with both methods ->
+evaluate (pooled, per seed, swept) -> report (results.md, results.json, figures).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from vids.evaluate import Confusion, Run, evaluate_runs, false_alarms
+from vids.report.protocol import ATTACKS, FULL, METHODS, PAPER_TABLE3, Protocol
+
+
+def _progress(msg: str, t0: float) -> None:
+    print(f"[{time.perf_counter() - t0:6.1f}s] {msg}", file=sys.stderr, flush=True)
+
+
+def _alarms_at(verdicts, t1: float, gamma: float) -> np.ndarray:
+    return (np.abs(verdicts["s1"].to_numpy(float)) > t1) & (verdicts["s2"].to_numpy(float) > gamma * t1)
+
+
+def _spread(values: list[float]) -> dict:
+    v = np.array([x for x in values if x is not None and np.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
+    return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+            "min": float(v.min()), "max": float(v.max()), "n": int(v.size)}
+
+
+def run_reproduce(protocol: Protocol = FULL, progress: Callable[[str], None] | None = None) -> dict:
+    """Run the whole protocol; return the JSON-ready results and the data the figures need."""
+    from vids.attack import parse_attack
+    from vids.pipeline import train
+    from vids.simulate import simulate
+
+    t0 = time.perf_counter()
+    say = progress or (lambda m: _progress(m, t0))
+    timing: dict[str, float] = {}
+
+    tick = time.perf_counter()
+    train_traces = [simulate(p, duration=d, seed=s, rate_hz=protocol.rate_hz) for p, s, d in protocol.train_drives()]
+    n_train = sum(len(t) for t in train_traces)
+    timing["simulate_train_s"] = time.perf_counter() - tick
+    say(f"simulated {len(train_traces)} training drives ({n_train} samples)")
+
+    tick = time.perf_counter()
+    model = train(train_traces, seed=protocol.seed)
+    timing["train_s"] = time.perf_counter() - tick
+    say(f"trained in {timing['train_s']:.1f}s; thresholds: " + ", ".join(f"{m} t1={model.threshold(m):.4g}" for m in METHODS))
+
+    results: dict = {"attacks": {}, "normal": {}}
+    figure_data: dict = {"examples": {}, "sweeps": {}}
+    tick = time.perf_counter()
+    for name, spec in ATTACKS.items():
+        attack = parse_attack(spec)
+        drives = protocol.test_drives()
+        traces = [simulate(p, duration=d, seed=s, attack=attack, rate_hz=protocol.rate_hz) for p, s, d in drives]
+        say(f"{name}: simulated {len(traces)} attacked drives")
+        results["attacks"][name] = {"spec": spec, "methods": {}}
+        for method in METHODS:
+            gamma = model.gamma(method)
+            runs = [Run(f"{p}-seed{s}", tr, model.detect(tr, method=method)) for (p, s, _), tr in zip(drives, traces)]
+            ev = evaluate_runs(runs, gamma=gamma, threshold=model.threshold(method), method=method)
+            d = ev.to_dict()
+            per_seed = {"optimal_f1": [], "calibrated_f1": []}
+            for seed in protocol.test_seeds:
+                sel = [r for (p, s, _), r in zip(drives, runs) if s == seed]
+                y = np.concatenate([r.trace["attack"].to_numpy().astype(bool) for r in sel])
+                a_opt = np.concatenate([_alarms_at(r.verdicts, ev.optimal_threshold, gamma) for r in sel])
+                a_cal = np.concatenate([r.verdicts["alarm"].to_numpy().astype(bool) for r in sel])
+                per_seed["optimal_f1"].append(Confusion.from_arrays(y, a_opt).f1)
+                per_seed["calibrated_f1"].append(Confusion.from_arrays(y, a_cal).f1)
+            d["per_seed"] = {k: {"values": v, **_spread(v)} for k, v in per_seed.items()}
+            results["attacks"][name]["methods"][method] = d
+            figure_data["sweeps"][(name, method)] = ev.sweep
+            figure_data["examples"][(name, method)] = (runs[0].trace, runs[0].verdicts, ev.optimal_threshold, gamma)
+            say(f"{name} / {method}: F1 at optimal t1={ev.optimal_threshold:.4g}: {ev.optimal.f1:.3f} "
+                f"(oracle {ev.oracle_f1:.3f}); calibrated: {ev.at_threshold.f1:.3f}")
+    timing["attacks_s"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    normals = [simulate(p, duration=d, seed=s, rate_hz=protocol.rate_hz) for p, s, d in protocol.normal_drives()]
+    for method in METHODS:
+        count, hours, fp, n = 0, 0.0, 0, 0
+        for tr in normals:
+            v = model.detect(tr, method=method)
+            alarm = v["alarm"].to_numpy().astype(bool)
+            fa = false_alarms(tr["t"].to_numpy(float), np.zeros(len(tr), bool), alarm)
+            count, hours = count + fa.count, hours + fa.hours
+            fp, n = fp + int(alarm.sum()), n + len(alarm)
+        results["normal"][method] = {
+            "drives": len(normals), "hours": hours, "false_alarms": count,
+            "false_alarms_per_hour": count / hours if hours else None, "fp_rate": fp / n if n else None,
+            "threshold": model.threshold(method),
+        }
+        say(f"normal drives / {method}: {count} false alarms in {hours:.2f} h at the calibrated threshold")
+    timing["normal_s"] = time.perf_counter() - tick
+    timing["total_s"] = time.perf_counter() - t0
+    results["timing"] = timing
+    results["protocol"] = asdict(protocol)
+    results["paper"] = PAPER_TABLE3
+    results["training"] = {"samples": n_train, **_training_info(model)}
+    return {"results": results, "figures": figure_data}
+
+
+def _training_info(model) -> dict:
+    info = getattr(model, "summary", None)
+    return info() if callable(info) else {}
+
+
+def reproduce(out_dir: str | Path, protocol: Protocol = FULL) -> dict:
+    """Run :func:`run_reproduce` and write results.md, results.json and the figures to ``out_dir``."""
+    from vids.report.figures import write_figures
+    from vids.report.tables import results_markdown
+    from vids.trace import atomic_write
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    data = run_reproduce(protocol)
+    t0 = time.perf_counter()
+    figures = write_figures(data["figures"], out)
+    data["results"]["timing"]["figures_s"] = time.perf_counter() - t0
+    data["results"]["figures"] = [f.name for f in figures]
+    data["results"] = _clean(data["results"])
+    text = json.dumps(data["results"], indent=2, allow_nan=False, default=_json_default)
+    atomic_write(out / "results.json", lambda p: p.write_text(text))
+    md = results_markdown(data["results"])
+    atomic_write(out / "results.md", lambda p: p.write_text(md))
+    return data["results"]
+
+
+def _clean(o):
+    """Recursively turn NaN/inf floats into None so the JSON is strict."""
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    return o
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return None if not np.isfinite(o) else float(o)
+    raise TypeError(type(o).__name__)

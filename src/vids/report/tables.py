@@ -1,0 +1,97 @@
+"""results.md: the paper's Table 3 layout for every attack, ours beside the paper's."""
+
+from __future__ import annotations
+
+from vids.report.protocol import METHODS
+
+LABEL = {"kf-physics": "KF (physics)", "ukf-mlp": "UKF + MLP"}
+
+
+def _pct(v) -> str:
+    return "n/a" if v is None else f"{100 * v:.2f} %"
+
+
+def _num(v, digits: int = 4) -> str:
+    return "n/a" if v is None else f"{v:.{digits}g}"
+
+
+def _pm(s: dict) -> str:
+    if not s or s.get("mean") is None:
+        return "n/a"
+    return f"{s['mean']:.3f} ± {s['std']:.3f}"
+
+
+def attack_table(name: str, block: dict, paper: dict | None) -> str:
+    cols = [LABEL[m] for m in METHODS]
+    if paper:
+        cols += [f"paper: {LABEL[m]}" for m in METHODS]
+    rows: list[tuple[str, list[str]]] = []
+
+    def row(label, fn, paper_key=None, paper_fmt=_pct):
+        vals = [fn(block["methods"][m]) for m in METHODS]
+        if paper:
+            vals += [paper_fmt(paper[m][paper_key]) if paper_key else "" for m in METHODS]
+        rows.append((label, vals))
+
+    row("Optimal threshold t1", lambda d: _num(d["optimal"]["threshold"]), "threshold", lambda v: _num(v))
+    row("F1-score (pooled)", lambda d: _num(d["optimal"]["confusion"]["f1"]), "f1", lambda v: _num(v))
+    row("F1 per seed, mean ± sd", lambda d: _pm(d["per_seed"]["optimal_f1"]))
+    row("oracle F1", lambda d: _num(d["oracle_f1"]))
+    row("True positives (TP)", lambda d: _pct(d["optimal"]["confusion"]["tp_rate"]), "tp_rate")
+    row("False positives (FP)", lambda d: _pct(d["optimal"]["confusion"]["fp_rate"]), "fp_rate")
+    row("True negatives (TN)", lambda d: _pct(d["optimal"]["confusion"]["tn_rate"]), "tn_rate")
+    row("False negatives (FN)", lambda d: _pct(d["optimal"]["confusion"]["fn_rate"]), "fn_rate")
+    row("observable pulses detected", lambda d: _events(d["optimal"]["events"]))
+    row("median detection delay", lambda d: _delay(d["optimal"]["events"]))
+    row("**calibrated** t1 (from training data)", lambda d: _num(d["threshold"]))
+    row("F1 at calibrated t1", lambda d: _num(d["at_threshold"]["f1"]))
+    row("F1 per seed at calibrated t1", lambda d: _pm(d["per_seed"]["calibrated_f1"]))
+    row("TP / FP at calibrated t1", lambda d: f"{_pct(d['at_threshold']['tp_rate'])} / {_pct(d['at_threshold']['fp_rate'])}")
+    row("pulses detected at calibrated t1", lambda d: _events(d["events"]))
+    row("median delay at calibrated t1", lambda d: _delay(d["events"]))
+
+    head = f"| Metric | {' | '.join(cols)} |\n|---|{'---|' * len(cols)}\n"
+    body = "".join(f"| {label} | {' | '.join(vals)} |\n" for label, vals in rows)
+    return f"### {name}: `{block['spec']}`\n\n{head}{body}"
+
+
+def _events(e: dict) -> str:
+    frac = e.get("detected_fraction")
+    return f"{e['detected_observable_pulses']}/{e['observable_pulses']} ({_pct(frac)})"
+
+
+def _delay(e: dict) -> str:
+    d = e.get("median_delay_s")
+    return "n/a" if d is None else f"{d:.2f} s"
+
+
+def results_markdown(results: dict) -> str:
+    p = results["protocol"]
+    parts = [
+        "# vids reproduce: results\n",
+        f"Protocol: training on {results['training'].get('samples', '?')} attack-free samples "
+        f"({len(p['presets'])} presets x {p['train_duration']:.0f} s, seeds from {p['train_seed']}); "
+        f"each attack over seeds {p['test_seeds']} x presets {', '.join(p['presets'])}, "
+        f"{p['test_duration']:.0f} s drives, attack from 20 s, PWM period 2 s, duty 0.5. "
+        "Per-sample rates pooled over all drives of an attack; the optimal threshold is the "
+        "F1-optimal t1 of a sweep on these test drives (as the paper did); the calibrated threshold "
+        "comes from held-out attack-free training data, which is what a deployment can use.\n",
+        "The paper's own numbers (Table 3) exist only for the actuator attack.\n",
+    ]
+    for name, block in results["attacks"].items():
+        parts.append(attack_table(name, block, results["paper"] if name.startswith("actuator") else None))
+    parts.append("### Attack-free drives (calibrated thresholds)\n")
+    parts.append("| Method | drives | hours | false alarms | per hour | per-sample FP rate |\n|---|---|---|---|---|---|\n")
+    for m in METHODS:
+        n = results["normal"][m]
+        parts.append(
+            f"| {LABEL[m]} | {n['drives']} | {n['hours']:.2f} | {n['false_alarms']} | "
+            f"{_num(n['false_alarms_per_hour'], 3)} | {_pct(n['fp_rate'])} |\n"
+        )
+    t = results["timing"]
+    parts.append(
+        "\nTiming: " + ", ".join(f"{k.removesuffix('_s')} {v:.1f} s" for k, v in t.items()) + ".\n"
+    )
+    if results.get("figures"):
+        parts.append("\nFigures: " + ", ".join(f"[{f}]({f})" for f in results["figures"]) + "\n")
+    return "\n".join(parts)
