@@ -1,0 +1,93 @@
+"""Reading CAN log files with python-can, format chosen by the file's suffix.
+
+Supported: ``candump -L`` text (``.log``), Vector ASC (``.asc``) and BLF
+(``.blf``), PEAK TRC (``.trc``), python-can's CSV (``.csv``) and SQLite (``.db``),
+each optionally gzip-compressed (``.log.gz``), and ASAM MF4 (``.mf4``) when the
+optional ``asammdf`` package is installed (``pip install 'vids[mf4]'``).
+
+Examples
+--------
+>>> from vids.can.rav4 import RAV4_LOG
+>>> frame = next(iter(read_frames(RAV4_LOG)))
+>>> hex(frame.arbitration_id), frame.channel
+('0x260', 'can0')
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+from typing import Iterator
+
+from vids.errors import InputError, VidsError
+
+#: suffix -> format name, for messages and --help
+FORMATS = {
+    ".log": "candump -L",
+    ".asc": "Vector ASC",
+    ".blf": "Vector BLF",
+    ".trc": "PEAK TRC",
+    ".csv": "python-can CSV",
+    ".db": "python-can SQLite",
+    ".mf4": "ASAM MF4, needs asammdf",
+}
+
+
+def log_format(path: str | os.PathLike) -> str:
+    """The format suffix of a log (``.log``, ``.asc``, ...), ``.gz`` looked through.
+
+    >>> log_format("drive.log.gz"), log_format("x.BLF")
+    ('.log', '.blf')
+    """
+    suffixes = [s.lower() for s in Path(path).suffixes]
+    if suffixes and suffixes[-1] == ".gz":
+        suffixes = suffixes[:-1]
+    suffix = suffixes[-1] if suffixes else ""
+    if suffix not in FORMATS:
+        known = ", ".join(f"{k} ({v})" for k, v in FORMATS.items())
+        raise InputError(f"unknown CAN log format {suffix or '(no suffix)'!r}; known: {known}, optionally .gz", file=str(path))
+    return suffix
+
+
+def read_frames(path: str | os.PathLike) -> Iterator:
+    """Yield the :class:`can.Message` frames of a log file, in file order.
+
+    Raises
+    ------
+    vids.errors.InputError
+        Missing file, unknown format, or a malformed record (naming the frame
+        number after which reading failed).
+    vids.errors.VidsError
+        An MF4 file while the optional ``asammdf`` package is missing.
+    """
+    import can
+
+    p = Path(path)
+    src = str(p)
+    suffix = log_format(p)
+    if not p.exists():
+        raise InputError("no such file", file=src)
+    if p.is_dir():
+        raise InputError("is a directory, not a CAN log", file=src)
+    if suffix == ".mf4":
+        if importlib.util.find_spec("asammdf") is None:
+            raise VidsError(f"{src}: reading MF4 needs the optional asammdf package: pip install 'vids[mf4]'")
+        if p.suffix.lower() == ".gz":
+            raise InputError("gzip-compressed MF4 is not supported; decompress it first", file=src)
+    try:
+        reader = can.LogReader(src)
+    except Exception as exc:
+        raise InputError(f"cannot open as {FORMATS[suffix]} ({type(exc).__name__}: {str(exc)[:100]})", file=src) from None
+    count = 0
+    try:
+        with reader:
+            for msg in reader:
+                count += 1
+                yield msg
+    except (ValueError, IndexError, KeyError, EOFError, OSError, UnicodeDecodeError) as exc:
+        raise InputError(
+            f"malformed {FORMATS[suffix]} record after frame {count} ({type(exc).__name__}: {str(exc)[:100]})",
+            file=src,
+            row=count + 1,
+        ) from None

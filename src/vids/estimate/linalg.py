@@ -1,0 +1,81 @@
+"""Small dense linear algebra for the filter kernels (numba): SPD solve, symmetrise, bound.
+
+Symbols: ``S`` a symmetric positive definite matrix, ``B`` right-hand sides.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from vids.estimate.sigma import guarded_cholesky
+
+
+@njit(cache=True)
+def solve_spd(S, B, X):
+    """Solve ``S X = B`` for SPD ``S`` by (guarded) Cholesky; ``B``, ``X`` of shape (m, k)."""
+    m = S.shape[0]
+    L = np.empty((m, m))
+    guarded_cholesky(S, L)
+    k = B.shape[1]
+    for c in range(k):
+        for i in range(m):  # forward: L y = b
+            s = B[i, c]
+            for j in range(i):
+                s -= L[i, j] * X[j, c]
+            X[i, c] = s / L[i, i]
+        for i in range(m - 1, -1, -1):  # back: L^T x = y
+            s = X[i, c]
+            for j in range(i + 1, m):
+                s -= L[j, i] * X[j, c]
+            X[i, c] = s / L[i, i]
+
+
+@njit(cache=True)
+def condition_covariance(P, floor, ceiling):
+    """Symmetrise ``P`` in place and keep its diagonal within ``[floor, ceiling]``.
+
+    A diagonal entry outside the band is moved onto it by the congruence
+    ``D P D`` (``D`` diagonal, positive), which keeps ``P`` positive semi-definite
+    and its correlations unchanged.  Non-finite entries reset ``P`` to
+    ``ceiling * I``.  Returns True when anything beyond symmetrising was done.
+    """
+    n = P.shape[0]
+    finite = True
+    for i in range(n):
+        for j in range(n):
+            if not np.isfinite(P[i, j]):
+                finite = False
+    if not finite:
+        for i in range(n):
+            for j in range(n):
+                P[i, j] = 0.0
+            P[i, i] = ceiling
+        return True
+    for i in range(n):
+        for j in range(i + 1, n):
+            a = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = a
+            P[j, i] = a
+    changed = False
+    d = np.ones(n)
+    for i in range(n):
+        p = P[i, i]
+        if p < floor:
+            d[i] = np.sqrt(floor / p) if p > 0.0 else 0.0
+            changed = True
+        elif p > ceiling:
+            d[i] = np.sqrt(ceiling / p)
+            changed = True
+    if changed:
+        for i in range(n):
+            for j in range(n):
+                P[i, j] *= d[i] * d[j]
+        for i in range(n):
+            if P[i, i] < floor:
+                for j in range(n):
+                    if j != i:
+                        P[i, j] = 0.0
+                        P[j, i] = 0.0
+                P[i, i] = floor
+    return changed

@@ -1,0 +1,83 @@
+"""Online adaptation of the MLP (paper eq. 14), one bounded Adam step per sample.
+
+After each filter update the monitor takes one gradient step on the newest
+sample pair (the MLP inputs ``lead`` samples ago, the measured acceleration now)
+with the learning rate
+
+.. math:: l = lr \\left(1 - \\frac{1}{1 + e^{-S_{rate} \\|r\\|_2}}\\right)
+
+where :math:`r` is the filter's innovation.  Normal driving (small :math:`r`)
+learns at up to :math:`lr/2` (the value at :math:`r = 0`); an attack (large
+:math:`r`) all but freezes learning, so the model does not learn the attack.
+
+Optimiser: Adam (the paper's), with its own moments started at zero when a
+monitor starts.  Bounded: the gradient's norm is clipped to ``grad_clip`` (in
+normalised units) and each parameter moves by at most :math:`l` per step, so
+:math:`\\|\\Delta\\theta\\|_\\infty \\le lr/2` per sample whatever the data: the
+weights can drift only slowly and never diverge.
+
+Defaults (:class:`AdaptConfig`): ``lr = 0.001`` (the training rate, paper Table 2),
+``S_rate = 10`` per unit residual norm (the paper gives no value: with normal
+residual norms ~0.1 the rate is ~0.1-0.3 lr, at norm 1 it is 5e-5 lr).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from vids.model.mlp import adam_update, mlp_accumulate_grad
+from vids.model.transition import normalise_inputs
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """Online-adaptation settings (module docstring)."""
+
+    enabled: bool = True
+    learning_rate: float = 1e-3
+    s_rate: float = 10.0
+    grad_clip: float = 10.0
+    beta1: float = 0.9
+    beta2: float = 0.999
+    eps: float = 1e-8
+
+
+def adapt_rate(residual_norm, learning_rate: float = 1e-3, s_rate: float = 10.0):
+    """Paper eq. 14 times the base rate.
+
+    >>> adapt_rate(0.0)
+    0.0005
+    >>> adapt_rate(1.0) < 1e-7
+    True
+    """
+    e = np.exp(-s_rate * np.asarray(residual_norm, float))
+    return learning_rate * e / (1.0 + e)
+
+
+@njit(cache=True)
+def adapt_step(theta, m, v, step, past_inputs, accel_now, hidden, norm, residual_norm, lr, s_rate,
+               grad_clip, beta1, beta2, eps):
+    """One bounded Adam step on one pair; returns the learning rate used (0 if skipped)."""
+    e = np.exp(-s_rate * residual_norm)
+    rate = lr * e / (1.0 + e)  # = lr (1 - sigmoid(s_rate |r|)), accurate for large |r|
+    if not rate > 0.0:
+        return 0.0
+    z = np.empty(5)
+    normalise_inputs(past_inputs, norm, z)
+    target = (accel_now - norm[20]) / norm[21]
+    g = np.zeros(theta.shape[0])
+    mlp_accumulate_grad(theta, hidden, z, target, 1.0, g)
+    gn = 0.0
+    for p in range(g.shape[0]):
+        gn += g[p] * g[p]
+    gn = np.sqrt(gn)
+    if not np.isfinite(gn):
+        return 0.0
+    if gn > grad_clip:
+        for p in range(g.shape[0]):
+            g[p] *= grad_clip / gn
+    adam_update(theta, g, m, v, step, rate, beta1, beta2, eps, rate)
+    return rate

@@ -1,0 +1,309 @@
+"""The monitor step: estimator + online adaptation + window CUSUM as ONE numba call.
+
+:func:`step` is the only per-sample kernel; :func:`run` loops it over a whole
+trace, so batch detection and streaming are the same arithmetic (a test checks
+bit-for-bit equality).  All state lives in preallocated arrays (a
+:class:`KernelState`), so a streaming call allocates nothing in Python.
+
+Symbols: ``x``, ``P`` the filter's mean and covariance over ``[speed, yaw_rate,
+accel]``; ``Q``, ``R``, ``P0`` process, measurement and initial covariance;
+``z`` the measurement, ``y`` the innovation, ``S`` its covariance.
+
+One step at time ``t`` with commands and readings:
+
+1. Not yet initialised, or the time since the last sample is not positive or
+   exceeds ``max_gap``: (re)initialise: ``x = z``, ``P = P0``, the window and
+   the adaptation history are emptied, ``reset`` is set (a sample without all
+   three readings cannot initialise; the next one tries again).
+2. Otherwise ``round(gap / dt)`` predictions with the previous sample's commands
+   (held across missing samples; ``bridged`` counts the extra ones), then an
+   update with the readings that are present (finite).  No reading present:
+   predict only; the window is not advanced; ``missing`` is set (also when only
+   some readings or commands are missing; missing commands are held).
+3. The innovation (absent components as 0) enters the window; ``s1``, ``s2`` and
+   the alarm follow (:mod:`vids.detect.cusum`).
+4. UKF-MLP with adaptation on: one Adam step on the sample pair (inputs ``lead``
+   samples ago, accel now) with learning rate
+   :math:`l = lr (1 - \\sigma(S_{rate} \\|y\\|_2))` (paper eq. 14; the present
+   components of the innovation), gradient norm clipped, every parameter moving
+   at most :math:`l` (:mod:`vids.model.adapt`).
+5. Safety: ``P`` is symmetrised with its diagonal kept in [floor, ceiling]
+   (:func:`vids.estimate.linalg.condition_covariance`), the state clamped to
+   physical bounds; a non-finite state re-initialises (``reset``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from vids.detect.cusum import ACC_SIZE, window_push, window_reset, window_stats
+from vids.estimate.kf import kf_predict, kf_update
+from vids.estimate.linalg import condition_covariance
+from vids.estimate.sigma import sigma_points, unscented_transform
+from vids.estimate.ukf import ukf_update
+from vids.model.adapt import adapt_step
+from vids.model.transition import learned_transition, physics_matrices
+
+
+def _layout(fields):
+    off, out = 0, {}
+    for name, size in fields:
+        out[name] = off
+        off += size
+    return out, off
+
+
+UKF_MLP, KF_PHYSICS = 0, 1
+
+CFG, CFG_SIZE = _layout((
+    ("method", 1), ("dt", 1), ("lead", 1), ("hidden", 1), ("max_gap", 1),
+    ("lam", 1), ("Wm", 7), ("Wc", 7), ("norm", 22), ("yaw", 3), ("phys", 3),
+    ("w", 12), ("t1", 1), ("t2", 1),
+    ("adapt", 1), ("lr", 1), ("s_rate", 1), ("grad_clip", 1), ("beta1", 1), ("beta2", 1), ("eps", 1),
+    ("p_floor", 1), ("p_ceiling", 1), ("limit", 3),
+))
+C_METHOD, C_DT, C_LEAD, C_HIDDEN, C_MAXGAP = CFG["method"], CFG["dt"], CFG["lead"], CFG["hidden"], CFG["max_gap"]
+C_LAM, C_WM, C_WC, C_NORM, C_YAW, C_PHYS = CFG["lam"], CFG["Wm"], CFG["Wc"], CFG["norm"], CFG["yaw"], CFG["phys"]
+C_W, C_T1, C_T2 = CFG["w"], CFG["t1"], CFG["t2"]
+C_ADAPT, C_LR, C_SRATE, C_GCLIP = CFG["adapt"], CFG["lr"], CFG["s_rate"], CFG["grad_clip"]
+C_B1, C_B2, C_EPS = CFG["beta1"], CFG["beta2"], CFG["eps"]
+C_PFLOOR, C_PCEIL, C_LIMIT = CFG["p_floor"], CFG["p_ceiling"], CFG["limit"]
+#: mats[0] = Q, mats[1] = R, mats[2] = P0
+M_Q, M_R, M_P0 = 0, 1, 2
+
+FS, FS_SIZE = _layout((
+    ("x", 3), ("P", 9), ("t", 1), ("init", 1), ("cmd", 3), ("adam_step", 1),
+    ("feat_count", 1), ("feat_head", 1), ("s1", 1), ("s2", 1), ("alarm", 1), ("steps", 1),
+))
+F_X, F_P, F_T, F_INIT, F_CMD = FS["x"], FS["P"], FS["t"], FS["init"], FS["cmd"]
+F_ADAM, F_FCOUNT, F_FHEAD = FS["adam_step"], FS["feat_count"], FS["feat_head"]
+F_S1, F_S2, F_ALARM, F_STEPS = FS["s1"], FS["s2"], FS["alarm"], FS["steps"]
+
+OUT, OUT_SIZE = _layout((
+    ("alarm", 1), ("s1", 1), ("s2", 1), ("r", 3), ("nis", 1), ("missing", 1), ("reset", 1),
+    ("bridged", 1), ("lr", 1), ("x", 3), ("S", 3),
+))
+O_ALARM, O_S1, O_S2, O_R, O_NIS = OUT["alarm"], OUT["s1"], OUT["s2"], OUT["r"], OUT["nis"]
+O_MISSING, O_RESET, O_BRIDGED, O_LR, O_X, O_S = (OUT["missing"], OUT["reset"], OUT["bridged"], OUT["lr"],
+                                                 OUT["x"], OUT["S"])
+
+#: sample columns as :func:`run` takes them
+SAMPLE_COLUMNS = ("t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel")
+
+
+@dataclass
+class KernelState:
+    """The preallocated arrays one monitor owns (``theta``/``opt``: MLP weights, Adam moments)."""
+
+    fs: np.ndarray
+    acc: np.ndarray
+    ring: np.ndarray
+    theta: np.ndarray
+    opt: np.ndarray
+    featq: np.ndarray
+
+    @classmethod
+    def new(cls, window: int, theta: np.ndarray, lead: int) -> "KernelState":
+        th = np.array(theta, dtype=np.float64, copy=True)
+        return cls(np.zeros(FS_SIZE), np.zeros(ACC_SIZE), np.zeros((int(window), 3)), th,
+                   np.zeros(2 * len(th)), np.zeros((max(int(lead), 1), 5)))
+
+    def copy(self) -> "KernelState":
+        return KernelState(*(a.copy() for a in (self.fs, self.acc, self.ring, self.theta, self.opt, self.featq)))
+
+
+@njit(cache=True)
+def _initialise(fs, acc, ring, featq, mats, z, complete, out):
+    window_reset(ring, acc)
+    fs[F_FCOUNT] = 0.0
+    fs[F_FHEAD] = 0.0
+    fs[F_S1] = 0.0
+    fs[F_S2] = 0.0
+    fs[F_ALARM] = 0.0
+    out[O_S1] = 0.0
+    out[O_S2] = 0.0
+    out[O_ALARM] = 0.0
+    out[O_RESET] = 1.0
+    if complete:
+        for i in range(3):
+            fs[F_X + i] = z[i]
+            out[O_R + i] = 0.0
+            out[O_X + i] = z[i]
+            for j in range(3):
+                fs[F_P + 3 * i + j] = mats[M_P0, i, j]
+            out[O_S + i] = mats[M_P0, i, i] + mats[M_R, i, i]
+        out[O_NIS] = 0.0
+        fs[F_INIT] = 1.0
+    else:
+        fs[F_INIT] = 0.0
+
+
+@njit(cache=True)
+def _predict(x, P, cmd, cfg, mats, theta):
+    dt = cfg[C_DT]
+    if cfg[C_METHOD] == UKF_MLP:
+        pedal = (cmd[0] - cmd[1] + 1.0) * 0.5
+        steer = cmd[2]
+        hidden = int(cfg[C_HIDDEN])
+        norm = cfg[C_NORM:C_NORM + 22]
+        yaw = cfg[C_YAW:C_YAW + 3]
+        lead = cfg[C_LEAD]
+        sig = np.empty((7, 3))
+        sig_f = np.empty((7, 3))
+        feats = np.empty(5)
+        zs = np.empty(5)
+        sigma_points(x, P, cfg[C_LAM], sig)
+        for k in range(7):
+            learned_transition(sig[k], pedal, steer, theta, hidden, norm, yaw, dt, lead, feats, zs, sig_f[k])
+        unscented_transform(sig_f, cfg[C_WM:C_WM + 7], cfg[C_WC:C_WC + 7], mats[M_Q], x, P)
+    else:
+        F = np.empty((3, 3))
+        g = np.empty(3)
+        physics_matrices(dt, cmd[0], cmd[1], cfg[C_PHYS:C_PHYS + 3], F, g)
+        kf_predict(x, P, F, g, mats[M_Q])
+
+
+@njit(cache=True)
+def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, steer, speed, yaw_rate, accel):
+    """One monitor step (module docstring); writes the verdict into ``out``."""
+    for i in range(OUT_SIZE):
+        out[i] = 0.0
+    for i in range(3):
+        out[O_R + i] = np.nan
+        out[O_X + i] = np.nan
+        out[O_S + i] = np.nan
+    out[O_NIS] = np.nan
+    out[O_S1] = fs[F_S1]
+    out[O_S2] = fs[F_S2]
+    out[O_ALARM] = fs[F_ALARM]
+    fs[F_STEPS] += 1.0
+
+    z = np.empty(3)
+    z[0] = speed
+    z[1] = yaw_rate
+    z[2] = accel
+    mask = np.empty(3, dtype=np.bool_)
+    n_avail = 0
+    for i in range(3):
+        mask[i] = np.isfinite(z[i])
+        if mask[i]:
+            n_avail += 1
+    cmd_ok = np.isfinite(throttle) and np.isfinite(brake) and np.isfinite(steer)
+    if n_avail < 3 or not cmd_ok:
+        out[O_MISSING] = 1.0
+
+    x = fs[F_X:F_X + 3]
+    P = fs[F_P:F_P + 9].reshape((3, 3))
+    cmd = fs[F_CMD:F_CMD + 3]
+    new_cmd = np.empty(3)
+    if cmd_ok:
+        new_cmd[0] = min(max(throttle, 0.0), 1.0)
+        new_cmd[1] = min(max(brake, 0.0), 1.0)
+        new_cmd[2] = min(max(steer, -1.0), 1.0)
+    else:
+        for i in range(3):
+            new_cmd[i] = cmd[i]
+
+    gap = t - fs[F_T]
+    if fs[F_INIT] == 0.0 or not gap > 0.0 or gap > cfg[C_MAXGAP]:
+        _initialise(fs, acc, ring, featq, mats, z, n_avail == 3, out)
+        fs[F_T] = t
+        for i in range(3):
+            cmd[i] = new_cmd[i]
+        _push_features(fs, featq, cmd, z, n_avail == 3 and cmd_ok)
+        return
+
+    dt = cfg[C_DT]
+    nsteps = int(np.floor(gap / dt + 0.5))
+    if nsteps < 1:
+        nsteps = 1
+    out[O_BRIDGED] = nsteps - 1
+    if nsteps > 1:
+        fs[F_FCOUNT] = 0.0
+    for _ in range(nsteps):
+        _predict(x, P, cmd, cfg, mats, theta)
+
+    if n_avail > 0:
+        y = np.empty(3)
+        S = np.empty((3, 3))
+        if cfg[C_METHOD] == UKF_MLP:
+            nis = ukf_update(x, P, z, mask, mats[M_R], cfg[C_LAM], cfg[C_WM:C_WM + 7], cfg[C_WC:C_WC + 7], y, S)
+        else:
+            nis = kf_update(x, P, z, mask, mats[M_R], y, S)
+        r = np.zeros(3)
+        rnorm2 = 0.0
+        for i in range(3):
+            out[O_R + i] = y[i]
+            if mask[i]:
+                r[i] = y[i]
+                rnorm2 += y[i] * y[i]
+                out[O_S + i] = S[i, i]
+        out[O_NIS] = nis
+        window_push(ring, acc, r)
+        s1, s2 = window_stats(acc, cfg[C_W:C_W + 3], cfg[C_W + 3:C_W + 12])
+        alarm = 1.0 if (abs(s1) > cfg[C_T1] and s2 > cfg[C_T2]) else 0.0
+        fs[F_S1] = s1
+        fs[F_S2] = s2
+        fs[F_ALARM] = alarm
+        out[O_S1] = s1
+        out[O_S2] = s2
+        out[O_ALARM] = alarm
+        lead = int(cfg[C_LEAD])
+        if (cfg[C_METHOD] == UKF_MLP and cfg[C_ADAPT] != 0.0 and mask[2] and fs[F_FCOUNT] >= lead):
+            past = featq[int(fs[F_FHEAD]) % lead]
+            m = theta.shape[0]
+            fs[F_ADAM] += 1.0
+            out[O_LR] = adapt_step(theta, opt[:m], opt[m:], fs[F_ADAM], past, z[2], int(cfg[C_HIDDEN]),
+                                   cfg[C_NORM:C_NORM + 22], np.sqrt(rnorm2), cfg[C_LR], cfg[C_SRATE],
+                                   cfg[C_GCLIP], cfg[C_B1], cfg[C_B2], cfg[C_EPS])
+
+    # safety: bounded, finite state and a well-conditioned covariance
+    finite = True
+    for i in range(3):
+        if not np.isfinite(x[i]):
+            finite = False
+    if finite:
+        condition_covariance(P, cfg[C_PFLOOR], cfg[C_PCEIL])
+        for i in range(3):
+            lim = cfg[C_LIMIT + i]
+            if x[i] > lim:
+                x[i] = lim
+            elif x[i] < -lim:
+                x[i] = -lim
+    else:
+        _initialise(fs, acc, ring, featq, mats, z, n_avail == 3, out)
+    for i in range(3):
+        if fs[F_INIT] != 0.0:
+            out[O_X + i] = x[i]
+        cmd[i] = new_cmd[i]
+    fs[F_T] = t
+    _push_features(fs, featq, cmd, z, n_avail == 3 and cmd_ok)
+
+
+@njit(cache=True)
+def _push_features(fs, featq, cmd, z, complete):
+    """Remember this sample's MLP inputs for the adaptation pair ``lead`` samples later."""
+    if not complete:
+        fs[F_FCOUNT] = 0.0
+        return
+    lead = featq.shape[0]
+    head = int(fs[F_FHEAD])
+    row = featq[head]
+    row[0] = (cmd[0] - cmd[1] + 1.0) * 0.5
+    row[1] = cmd[2]
+    row[2] = z[0]
+    row[3] = z[1]
+    row[4] = z[2]
+    fs[F_FHEAD] = (head + 1) % lead
+    fs[F_FCOUNT] = min(fs[F_FCOUNT] + 1.0, float(lead))
+
+
+@njit(cache=True)
+def run(fs, acc, ring, theta, opt, featq, cfg, mats, samples, out):
+    """:func:`step` over every row of ``samples`` (columns :data:`SAMPLE_COLUMNS`) into ``out``."""
+    for k in range(samples.shape[0]):
+        s = samples[k]
+        step(fs, acc, ring, theta, opt, featq, cfg, mats, out[k], s[0], s[1], s[2], s[3], s[4], s[5], s[6])

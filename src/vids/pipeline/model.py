@@ -1,0 +1,216 @@
+"""The trained model: both methods' dynamics, noise, calibrated thresholds; detect and monitor.
+
+A :class:`Model` is immutable.  :meth:`Model.detect` runs the fused kernel over a
+whole trace; :meth:`Model.monitor` returns a streaming :class:`Monitor` that runs
+the same kernel one sample at a time.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, replace
+from typing import Mapping
+
+import numpy as np
+import pandas as pd
+
+from vids.detect.cusum import GAMMA, W_R1, W_R2
+from vids.errors import InputError, SpecError
+from vids.estimate.sigma import MerwePoints
+from vids.model.adapt import AdaptConfig
+from vids.model.features import Normaliser
+from vids.model.physics import PhysicsModel
+from vids.model.transition import norm_array
+from vids.model.yaw import YawModel
+from vids.pipeline import kernel as K
+from vids.pipeline.registry import DEFAULT_METHOD, get_method
+
+#: physical bounds of the filter state: |speed|, |yaw rate|, |accel|
+STATE_LIMIT = (150.0, 10.0, 50.0)
+P_FLOOR, P_CEILING = 1e-12, 1e4
+MAX_GAP_S = 1.0
+RATE_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Window CUSUM settings shared by both methods (:mod:`vids.detect.cusum`)."""
+
+    window: int = 10
+    w1: tuple = W_R1
+    w2: tuple = W_R2
+    gamma: float = GAMMA
+    false_alarm_rate: float = 0.002
+
+
+@dataclass(frozen=True)
+class MethodFit:
+    """One method's filter noise and calibrated threshold ``t1``."""
+
+    process_noise: np.ndarray
+    measurement_noise: np.ndarray
+    initial_cov: np.ndarray
+    threshold: float
+
+
+@dataclass(frozen=True)
+class Model:
+    """Fitted dynamics for both methods plus the detector (see :func:`vids.train`).
+
+    Learned state (``theta`` etc.) is fixed; monitors adapt private copies.
+    """
+
+    sample_interval: float
+    lead: int
+    theta: np.ndarray
+    hidden: int
+    normaliser: Normaliser
+    yaw: YawModel
+    physics: PhysicsModel
+    methods: Mapping[str, MethodFit]
+    detector: DetectorConfig = DetectorConfig()
+    adapt: AdaptConfig = AdaptConfig()
+    points: MerwePoints = MerwePoints(3)
+    max_gap: float = MAX_GAP_S
+    training: Mapping = field(default_factory=dict)
+
+    # -- thresholds -------------------------------------------------------------------------
+    def threshold(self, method: str = DEFAULT_METHOD) -> float:
+        """Calibrated ``t1`` of ``method``."""
+        get_method(method)
+        return float(self.methods[method].threshold)
+
+    def gamma(self, method: str = DEFAULT_METHOD) -> float:
+        """``t2 = gamma * t1`` (one gamma for both methods)."""
+        get_method(method)
+        return float(self.detector.gamma)
+
+    def with_thresholds(self, **thresholds: float) -> "Model":
+        """A copy with new calibrated thresholds, e.g. ``with_thresholds(**{"ukf-mlp": 3.0})``."""
+        methods = dict(self.methods)
+        for name, t1 in thresholds.items():
+            methods[name] = replace(methods[name], threshold=float(t1))
+        return replace(self, methods=methods)
+
+    @property
+    def sample_rate(self) -> float:
+        return 1.0 / self.sample_interval
+
+    # -- kernel configuration ---------------------------------------------------------------
+    def kernel_config(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
+                      adapt: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The ``cfg`` and ``mats`` arrays of :func:`vids.pipeline.kernel.step`."""
+        spec = get_method(method)
+        fit = self.methods[method]
+        t1 = fit.threshold if threshold is None else float(threshold)
+        if not np.isfinite(t1) or t1 < 0:
+            raise SpecError(f"threshold must be a finite number >= 0, got {t1}")
+        use_adapt = (self.adapt.enabled and spec.adapts) if adapt is None else (bool(adapt) and spec.adapts)
+        cfg = np.zeros(K.CFG_SIZE)
+        cfg[K.C_METHOD] = spec.code
+        cfg[K.C_DT] = self.sample_interval
+        cfg[K.C_LEAD] = self.lead
+        cfg[K.C_HIDDEN] = self.hidden
+        cfg[K.C_MAXGAP] = self.max_gap
+        cfg[K.C_LAM] = self.points.lam
+        cfg[K.C_WM:K.C_WM + 7] = self.points.Wm
+        cfg[K.C_WC:K.C_WC + 7] = self.points.Wc
+        cfg[K.C_NORM:K.C_NORM + 22] = norm_array(self.normaliser)
+        cfg[K.C_YAW:K.C_YAW + 3] = self.yaw.to_array()
+        cfg[K.C_PHYS:K.C_PHYS + 3] = self.physics.to_array()[:3]
+        cfg[K.C_W:K.C_W + 3] = np.asarray(self.detector.w1, float)
+        cfg[K.C_W + 3:K.C_W + 12] = np.asarray(self.detector.w2, float).ravel()
+        cfg[K.C_T1] = t1
+        cfg[K.C_T2] = self.detector.gamma * t1
+        cfg[K.C_ADAPT] = 1.0 if use_adapt else 0.0
+        cfg[K.C_LR] = self.adapt.learning_rate
+        cfg[K.C_SRATE] = self.adapt.s_rate
+        cfg[K.C_GCLIP] = self.adapt.grad_clip
+        cfg[K.C_B1], cfg[K.C_B2], cfg[K.C_EPS] = self.adapt.beta1, self.adapt.beta2, self.adapt.eps
+        cfg[K.C_PFLOOR], cfg[K.C_PCEIL] = P_FLOOR, P_CEILING
+        cfg[K.C_LIMIT:K.C_LIMIT + 3] = STATE_LIMIT
+        mats = np.stack([fit.process_noise, fit.measurement_noise, fit.initial_cov]).astype(np.float64)
+        return cfg, np.ascontiguousarray(mats)
+
+    def new_state(self) -> K.KernelState:
+        return K.KernelState.new(self.detector.window, self.theta, self.lead)
+
+    # -- running --------------------------------------------------------------------------------
+    def check_rate(self, trace: pd.DataFrame, source: str | None = None) -> None:
+        """A trace sampled at another rate than the model's is an :class:`InputError`."""
+        from vids.trace import sample_interval
+
+        if len(trace) < 2:
+            return
+        dt = sample_interval(trace)
+        if abs(dt / self.sample_interval - 1.0) > RATE_TOLERANCE:
+            raise InputError(
+                f"trace sampled every {dt:.6g} s ({1 / dt:.4g} Hz) but the model was trained at "
+                f"{self.sample_rate:.4g} Hz; resample the trace or train a model at this rate",
+                file=source, column="t")
+
+    def detect(self, trace, method: str = DEFAULT_METHOD, threshold: float | None = None,
+               adapt: bool | None = None) -> pd.DataFrame:
+        """Verdicts for every sample of ``trace`` (a DataFrame or a path).
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis`` (+ ``attack``
+            when the trace has it); DESIGN.md "Verdicts".
+        """
+        from vids.trace import read_trace, validate_trace
+
+        source = None
+        if isinstance(trace, (str, os.PathLike)):
+            source = str(trace)
+            trace = read_trace(trace)
+        else:
+            trace = validate_trace(trace, source=source)
+        self.check_rate(trace, source)
+        cfg, mats = self.kernel_config(method, threshold, adapt)
+        out = run_trace(self.new_state(), cfg, mats, trace)
+        return verdict_table(trace, out)
+
+    def monitor(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
+                adapt: bool | None = None):
+        """A streaming :class:`~vids.pipeline.monitor.Monitor` (same kernel as :meth:`detect`)."""
+        from vids.pipeline.monitor import Monitor
+
+        return Monitor(self, method, threshold, adapt)
+
+    def save(self, path) -> None:
+        """Write the model file atomically (:mod:`vids.pipeline.modelfile`)."""
+        from vids.pipeline.modelfile import save_model
+
+        save_model(self, path)
+
+
+def trace_samples(trace: pd.DataFrame) -> np.ndarray:
+    """The ``(n, 7)`` sample matrix of a trace in :data:`kernel.SAMPLE_COLUMNS` order."""
+    return np.ascontiguousarray(np.column_stack([trace[c].to_numpy(dtype=np.float64) for c in K.SAMPLE_COLUMNS]))
+
+
+def run_trace(state: K.KernelState, cfg: np.ndarray, mats: np.ndarray, trace: pd.DataFrame) -> np.ndarray:
+    """Run the kernel over a trace from ``state`` (mutated); returns the ``(n, OUT_SIZE)`` outputs."""
+    samples = trace_samples(trace)
+    out = np.empty((len(samples), K.OUT_SIZE))
+    K.run(state.fs, state.acc, state.ring, state.theta, state.opt, state.featq, cfg, mats, samples, out)
+    return out
+
+
+def verdict_table(trace: pd.DataFrame, out: np.ndarray) -> pd.DataFrame:
+    """The verdict DataFrame of kernel outputs."""
+    cols = {
+        "t": trace["t"].to_numpy(dtype=float),
+        "alarm": out[:, K.O_ALARM].astype(np.int8),
+        "s1": out[:, K.O_S1],
+        "s2": out[:, K.O_S2],
+        "r_speed": out[:, K.O_R],
+        "r_yaw_rate": out[:, K.O_R + 1],
+        "r_accel": out[:, K.O_R + 2],
+        "nis": out[:, K.O_NIS],
+    }
+    if "attack" in trace.columns:
+        cols["attack"] = trace["attack"].to_numpy().astype(np.int8)
+    return pd.DataFrame(cols)

@@ -1,0 +1,143 @@
+"""Streaming monitor: one sample in, one :class:`Verdict` out, one numba call per step.
+
+Examples
+--------
+>>> import numpy as np
+>>> from vids.pipeline.monitor import _toy_model
+>>> mon = _toy_model().monitor()
+>>> v = mon.step({"t": 0.0, "throttle": 0.2, "brake": 0.0, "steer": 0.0,
+...               "speed": 10.0, "yaw_rate": 0.0, "accel": 0.1})
+>>> v.reset, v.alarm, v.residual.accel
+(True, False, 0.0)
+>>> v = mon.step({"t": 0.05, "throttle": 0.2, "brake": 0.0, "steer": 0.0, "speed": 10.0, "yaw_rate": 0.0})
+>>> v.missing, np.isnan(v.residual.accel), np.isfinite(v.residual.speed)
+(True, True, True)
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping, NamedTuple
+
+import numpy as np
+
+from vids.errors import InputError
+from vids.pipeline import kernel as K
+
+_NAN = float("nan")
+
+
+class Residual(NamedTuple):
+    """Innovation per sensor (NaN where the reading was missing)."""
+
+    speed: float
+    yaw_rate: float
+    accel: float
+
+
+class Verdict(NamedTuple):
+    """One step's result.
+
+    ``missing``: some reading or command was absent or non-finite (readings left
+    out of the update; no reading at all: predict only).  ``reset``: the filter
+    was (re)initialised at this sample (first sample, time jump beyond
+    ``max_gap``, or a non-finite state).  ``bridged``: predict-only steps
+    inserted for missing samples before this one.  ``learning_rate``: the online
+    adaptation rate used (0 when off or skipped).
+    """
+
+    t: float
+    alarm: bool
+    s1: float
+    s2: float
+    residual: Residual
+    nis: float
+    missing: bool
+    reset: bool
+    bridged: int
+    learning_rate: float
+
+
+def _value(sample: Mapping, name: str) -> float:
+    v = sample.get(name)
+    if v is None:
+        return _NAN
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"sample value {v!r} is not a number", column=name) from None
+
+
+class Monitor:
+    """Streaming detector over a :class:`~vids.pipeline.model.Model` (see :meth:`Model.monitor`).
+
+    The monitor owns private copies of the MLP weights (adapted online when
+    adaptation is on) and of every filter and window state.
+    """
+
+    def __init__(self, model, method: str, threshold: float | None = None, adapt: bool | None = None):
+        self.model = model
+        self.method = method
+        self._cfg, self._mats = model.kernel_config(method, threshold, adapt)
+        self._state = model.new_state()
+        self._out = np.zeros(K.OUT_SIZE)
+        s = self._state
+        self._args = (s.fs, s.acc, s.ring, s.theta, s.opt, s.featq, self._cfg, self._mats, self._out)
+
+    @property
+    def threshold(self) -> float:
+        return float(self._cfg[K.C_T1])
+
+    @property
+    def weights(self) -> np.ndarray:
+        """A copy of the current (possibly adapted) MLP parameter vector."""
+        return self._state.theta.copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current filter mean ``[speed, yaw_rate, accel]`` (copy)."""
+        return self._state.fs[K.F_X:K.F_X + 3].copy()
+
+    def reset(self) -> None:
+        """Forget everything seen (weights back to the model's)."""
+        fresh = self.model.new_state()
+        for name in ("fs", "acc", "ring", "theta", "opt", "featq"):
+            getattr(self._state, name)[...] = getattr(fresh, name)
+
+    def step(self, sample: Mapping[str, float]) -> Verdict:
+        """Process one sample: a mapping with ``t`` and any of the trace columns.
+
+        Absent or non-finite readings are missing (predict-only for them).
+        """
+        g = sample.get
+        t = g("t")
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise InputError(f"sample time {t!r} is not a number", column="t") from None
+        if not math.isfinite(t):
+            raise InputError(f"sample time {t!r} is not finite", column="t")
+        try:
+            values = (float(g("throttle", _NAN)), float(g("brake", _NAN)), float(g("steer", _NAN)),
+                      float(g("speed", _NAN)), float(g("yaw_rate", _NAN)), float(g("accel", _NAN)))
+        except (TypeError, ValueError):  # None (missing) or a bad value: the slow, checking path
+            values = tuple(_value(sample, n) for n in ("throttle", "brake", "steer", "speed", "yaw_rate", "accel"))
+        K.step(*self._args, t, *values)
+        o = self._out.tolist()
+        return Verdict(t, o[K.O_ALARM] != 0.0, o[K.O_S1], o[K.O_S2],
+                       Residual(o[K.O_R], o[K.O_R + 1], o[K.O_R + 2]), o[K.O_NIS],
+                       o[K.O_MISSING] != 0.0, o[K.O_RESET] != 0.0, int(o[K.O_BRIDGED]), o[K.O_LR])
+
+
+def _toy_model():
+    """A small untrained model for examples (zero MLP: predicts the target mean)."""
+    from vids.model.features import Normaliser
+    from vids.model.mlp import n_params
+    from vids.model.physics import PhysicsModel
+    from vids.model.yaw import YawModel
+    from vids.pipeline.model import MethodFit, Model
+
+    nz = Normaliser(np.zeros(5), np.ones(5), 0.0, 1.0, np.full(5, -50.0), np.full(5, 50.0))
+    fit = MethodFit(np.diag([1e-3, 1e-5, 1e-2]), np.diag([1e-3, 1e-5, 1e-3]), np.diag([1e-3, 1e-5, 1e-3]), 5.0)
+    return Model(0.05, 1, np.zeros(n_params(20)), 20, nz, YawModel(0.8, 0.05, 0.0), PhysicsModel(3.0, 6.0, 0.2),
+                 {"ukf-mlp": fit, "kf-physics": fit})

@@ -1,0 +1,239 @@
+"""``vids.train``: fit both methods' dynamics and calibrate their thresholds.
+
+Steps (paper "Data Preprocessing" and "Parameters", plus what the paper leaves open):
+
+1. Read/validate the traces; they must share one sample rate; the 50 ms lead in
+   samples follows from it (:func:`vids.model.features.lead_steps`).
+2. Keep attack-free, complete, non-outlier samples and cut them into contiguous
+   segments; split each segment chronologically 80/20 (train/validation).
+3. MLP 5-20-1 on the training pairs, early stopping on the validation pairs
+   (:func:`vids.model.mlp.fit_mlp`); yaw model and physics model by least squares
+   on the training pairs.
+4. Noise: ``R`` from second differences, ``Q`` per method from one-step model
+   errors (:mod:`vids.estimate.noise`); ``P0 = R``.
+5. Thresholds: each method's kernel runs over every attack-free segment (with its
+   default adaptation); ``s1``/``s2`` on the validation part (last 20 % of each
+   segment) calibrate ``t1`` for the target false-alarm rate
+   (:func:`vids.detect.calibrate.calibrate_threshold`).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import fields, replace
+from typing import Iterable
+
+import numpy as np
+import pandas as pd
+
+from vids.detect.calibrate import calibrate_threshold
+from vids.errors import InputError, SpecError
+from vids.estimate.noise import measurement_covariance, process_covariance
+from vids.estimate.sigma import MerwePoints
+from vids.model.adapt import AdaptConfig
+from vids.model.features import (
+    Normaliser, Pairs, chronological_split, lead_steps, segments, supervised_pairs, usable_rows,
+)
+from vids.model.mlp import MlpConfig, fit_mlp, predict
+from vids.model.physics import PhysicsModel
+from vids.model.yaw import YawModel
+from vids.pipeline import kernel as K
+from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace
+from vids.pipeline.registry import METHODS
+
+MIN_TRAIN_PAIRS = 200
+#: keyword -> (config group, field) accepted by :func:`train`
+_KEYS = {
+    "epochs": ("mlp", "max_epochs"), "max_epochs": ("mlp", "max_epochs"), "hidden": ("mlp", "hidden"),
+    "learning_rate": ("mlp", "learning_rate"), "batch_size": ("mlp", "batch_size"),
+    "patience": ("mlp", "patience"),
+    "window": ("detector", "window"), "gamma": ("detector", "gamma"), "w1": ("detector", "w1"),
+    "w2": ("detector", "w2"), "false_alarm_rate": ("detector", "false_alarm_rate"),
+    "adapt": ("adapt", "enabled"), "adapt_learning_rate": ("adapt", "learning_rate"),
+    "s_rate": ("adapt", "s_rate"), "grad_clip": ("adapt", "grad_clip"),
+    "alpha": ("points", "alpha"), "beta": ("points", "beta"), "kappa": ("points", "kappa"),
+    "max_gap": ("max_gap", None),
+}
+
+
+def _configs(config: dict):
+    groups = {"mlp": MlpConfig(), "detector": DetectorConfig(), "adapt": AdaptConfig(), "points": MerwePoints(3)}
+    max_gap = MAX_GAP_S
+    for key, value in config.items():
+        if key not in _KEYS:
+            raise SpecError(f"unknown training option {key!r}; known: {', '.join(sorted(_KEYS))}")
+        group, name = _KEYS[key]
+        if group == "max_gap":
+            max_gap = float(value)
+        else:
+            groups[group] = replace(groups[group], **{name: value})
+    d = groups["detector"]
+    if int(d.window) < 1:
+        raise SpecError(f"window must be at least 1 sample, got {d.window}")
+    if not 0.0 <= float(d.false_alarm_rate) < 1.0:
+        raise SpecError(f"false-alarm rate must be in [0, 1), got {d.false_alarm_rate}")
+    if int(groups["mlp"].max_epochs) < 1:
+        raise SpecError(f"epochs must be at least 1, got {groups['mlp'].max_epochs}")
+    if not float(d.gamma) > 0:
+        raise SpecError(f"gamma must be positive, got {d.gamma}")
+    if not max_gap > 0:
+        raise SpecError(f"max_gap must be positive, got {max_gap}")
+    return groups, max_gap
+
+
+def _load(traces) -> list[tuple[str, pd.DataFrame]]:
+    from vids.trace import read_trace, validate_trace
+
+    if isinstance(traces, (pd.DataFrame, str, os.PathLike)):
+        traces = [traces]
+    out = []
+    for i, tr in enumerate(traces):
+        if isinstance(tr, (str, os.PathLike)):
+            out.append((str(tr), read_trace(tr)))
+        else:
+            out.append((f"trace {i}", validate_trace(tr, source=f"trace {i}")))
+    if not out:
+        raise InputError("no training traces given")
+    return out
+
+
+def _common_interval(loaded) -> float:
+    from vids.trace import sample_interval
+
+    dts = []
+    for name, tr in loaded:
+        if len(tr) < 2:
+            raise InputError("a training trace needs at least 2 samples", file=name)
+        dts.append(sample_interval(tr))
+    ref = dts[0]
+    for (name, _), dt in zip(loaded, dts):
+        if abs(dt / ref - 1.0) > 0.01:
+            raise InputError(f"sampled every {dt:.6g} s but {loaded[0][0]} every {ref:.6g} s; "
+                             "all training traces need one rate", file=name, column="t")
+    return float(np.median(dts))
+
+
+def _learned_errors(pairs: Pairs, theta, hidden, nz: Normaliser, yaw: YawModel, dt: float, lead: int):
+    x, f = pairs.inputs, pairs.future
+    a_lead = nz.untarget(predict(theta, hidden, nz.inputs(x)))
+    pred = np.column_stack([
+        x[:, 2] + dt * x[:, 4],
+        yaw.predict(x[:, 3], x[:, 2], x[:, 1]),
+        x[:, 4] + (a_lead - x[:, 4]) / lead,
+    ])
+    return f[:, 2:5] - pred
+
+
+def _physics_errors(pairs: Pairs, throttle, brake, phys: PhysicsModel, dt: float):
+    x, f = pairs.inputs, pairs.future
+    pred = np.column_stack([x[:, 2] + dt * x[:, 4], x[:, 3], phys.predict_accel(throttle, brake)])
+    return f[:, 2:5] - pred
+
+
+def train(traces, seed: int = 0, progress: bool = False, **config) -> Model:
+    """Fit a :class:`~vids.pipeline.model.Model` on attack-free driving.
+
+    Parameters
+    ----------
+    traces : DataFrame, path, or iterable of them
+        Training drives; rows with ``attack == 1`` are left out.
+    seed : int
+        Seeds the MLP's initial weights and minibatch order (deterministic).
+    progress : bool
+        Print progress to stderr.
+    **config
+        ``epochs``, ``hidden``, ``learning_rate``, ``batch_size``, ``patience``,
+        ``window``, ``gamma``, ``w1``, ``w2``, ``false_alarm_rate``, ``adapt``,
+        ``adapt_learning_rate``, ``s_rate``, ``grad_clip``, ``alpha``, ``beta``,
+        ``kappa``, ``max_gap``.
+
+    Examples
+    --------
+    >>> import vids
+    >>> model = vids.train(vids.simulate(duration=60.0, seed=1), epochs=5)  # doctest: +SKIP
+    """
+    groups, max_gap = _configs(config)
+    mlp_cfg, det_cfg, adapt_cfg, points = groups["mlp"], groups["detector"], groups["adapt"], groups["points"]
+    say = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else (lambda msg: None)
+    loaded = _load(traces)
+    dt = _common_interval(loaded)
+    lead = lead_steps(dt, source=loaded[0][0])
+
+    pairs, one_step, cmds, pieces = [], [], [], [[], [], []]
+    for name, tr in loaded:
+        p = supervised_pairs(tr, dt, lead)
+        p1 = p if lead == 1 else supervised_pairs(tr, dt, 1)
+        pairs.append(p)
+        one_step.append(p1)
+        cmds.append(tr[["throttle", "brake"]].to_numpy(dtype=float)[p1.rows])
+        ok = usable_rows(tr)
+        seg = segments(tr, dt)
+        for s in np.unique(seg[ok]):
+            rows = np.flatnonzero(ok & (seg == s))
+            for j, col in enumerate(("speed", "yaw_rate", "accel")):
+                pieces[j].append(tr[col].to_numpy(dtype=float)[rows])
+    masks = [chronological_split(p) for p in pairs]
+    masks1 = [chronological_split(p) for p in one_step]
+    train_pairs = Pairs.concat([p.select(m) for p, m in zip(pairs, masks)])
+    val_pairs = Pairs.concat([p.select(~m) for p, m in zip(pairs, masks)])
+    if len(train_pairs.rows) < MIN_TRAIN_PAIRS:
+        raise InputError(f"only {len(train_pairs.rows)} usable attack-free training samples "
+                         f"(need at least {MIN_TRAIN_PAIRS}); give longer or more traces",
+                         file=loaded[0][0] if len(loaded) == 1 else None)
+    say(f"training on {len(train_pairs.rows)} samples, validating on {len(val_pairs.rows)} "
+        f"({1 / dt:.4g} Hz, lead {lead} sample(s))")
+
+    nz = Normaliser.fit(train_pairs.inputs, train_pairs.targets)
+    fit = fit_mlp(nz.inputs(train_pairs.inputs), nz.target(train_pairs.targets),
+                  nz.inputs(val_pairs.inputs), nz.target(val_pairs.targets),
+                  np.random.default_rng(seed), mlp_cfg)
+    rep = fit.report
+    say(f"MLP: {'early stopping' if rep.stopped_early else 'epoch cap'} after {rep.epochs_run} epochs "
+        f"(best epoch {rep.best_epoch}, validation MSE {rep.val_loss:.4g} normalised) in {rep.seconds:.1f} s")
+
+    tr1 = Pairs.concat([p.select(m) for p, m in zip(one_step, masks1)])
+    cm1 = np.concatenate([c[m] for c, m in zip(cmds, masks1)])
+    yaw = YawModel.fit(tr1.inputs[:, 2], tr1.inputs[:, 1], tr1.inputs[:, 3], tr1.future[:, 3])
+    phys = PhysicsModel.fit(cm1[:, 0], cm1[:, 1], tr1.future[:, 4])
+    R = measurement_covariance(pieces)
+    q_ukf = process_covariance(_learned_errors(tr1, fit.theta, fit.hidden, nz, yaw, dt, lead), R, dt, yaw.alpha)
+    q_kf = process_covariance(_physics_errors(tr1, cm1[:, 0], cm1[:, 1], phys, dt), R, dt, 1.0)
+    methods = {"ukf-mlp": MethodFit(q_ukf, R, R.copy(), np.inf), "kf-physics": MethodFit(q_kf, R, R.copy(), np.inf)}
+    model = Model(dt, lead, fit.theta, fit.hidden, nz, yaw, phys, methods, det_cfg, adapt_cfg, points, max_gap)
+
+    thresholds, calib_n = {}, 0
+    for method in METHODS:
+        s1, s2 = _validation_stats(model, method, loaded, pairs, masks, dt)
+        calib_n = len(s1)
+        thresholds[method] = calibrate_threshold(s1, s2, det_cfg.gamma, det_cfg.false_alarm_rate)
+    say("calibrated thresholds t1 (false-alarm rate %g on %d held-out samples): %s" % (
+        det_cfg.false_alarm_rate, calib_n, ", ".join(f"{m} {t:.4g}" for m, t in thresholds.items())))
+    training = {
+        "seed": int(seed), "samples": int(len(train_pairs.rows)), "validation_samples": int(len(val_pairs.rows)),
+        "traces": [name for name, _ in loaded], "epochs_run": rep.epochs_run, "best_epoch": rep.best_epoch,
+        "stopped_early": rep.stopped_early, "train_loss": rep.train_loss, "val_loss": rep.val_loss,
+        "train_seconds": rep.seconds, "calibration_samples": int(calib_n),
+        "mlp_config": {f.name: getattr(mlp_cfg, f.name) for f in fields(mlp_cfg)},
+    }
+    return replace(model.with_thresholds(**thresholds), training=training)
+
+
+def _validation_stats(model: Model, method: str, loaded, pairs, masks, dt):
+    """``s1``, ``s2`` on the validation rows, the kernel run over each attack-free segment."""
+    cfg, mats = model.kernel_config(method, threshold=0.0)
+    s1s, s2s = [], []
+    for (name, tr), p, m in zip(loaded, pairs, masks):
+        seg = segments(tr, dt)
+        for s in np.unique(p.segment):
+            rows = np.flatnonzero(seg == s)
+            val_rows = p.rows[(p.segment == s) & ~m]
+            if len(val_rows) == 0:
+                continue
+            out = run_trace(model.new_state(), cfg, mats, tr.iloc[rows])
+            keep = rows >= val_rows.min()
+            s1s.append(out[keep, K.O_S1])
+            s2s.append(out[keep, K.O_S2])
+    if not s1s:
+        raise InputError("no held-out attack-free samples to calibrate the thresholds on")
+    return np.concatenate(s1s), np.concatenate(s2s)

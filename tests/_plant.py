@@ -1,0 +1,95 @@
+"""A small nonlinear car for unit tests (independent of vids.simulate).
+
+Longitudinal: first-order powertrain lag towards a speed-dependent traction
+minus quadratic drag and rolling resistance; lateral: lagged single-track yaw.
+A PI driver tracks a random target-speed profile.  Sensor noise is white.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+SIGMA = {"speed": 0.05, "yaw_rate": 0.004, "accel": 0.05}
+
+
+def pwm_mask(t, start=20.0, period=2.0, duty=0.5, end=np.inf):
+    t = np.asarray(t)
+    return (t >= start) & (t < end) & (np.mod(t - start, period) < duty * period - 1e-9)
+
+
+def drive(duration=120.0, seed=0, dt=0.05, mass=1500.0, actuator_attack=None, sensor_attack=None,
+          noise=True, pwm=None):
+    """One drive as a trace DataFrame.
+
+    ``actuator_attack``: tuple of inputs ('throttle', 'brake', 'steer') zeroed at the
+    plant on attacked samples; ``sensor_attack``: readings zeroed.  ``pwm`` is a
+    dict for :func:`pwm_mask` (default start 20 s, period 2 s, duty 0.5).
+    """
+    rng = np.random.default_rng(seed)
+    n = int(round(duration / dt))
+    t = np.arange(n) * dt
+    # target speed: random levels every 8-20 s, smoothed
+    target = np.empty(n)
+    k = 0
+    level = rng.uniform(8, 25)
+    while k < n:
+        m = int(rng.uniform(8, 20) / dt)
+        target[k:k + m] = level
+        level = float(np.clip(level + rng.uniform(-10, 10), 3, 30))
+        k += m
+    target = np.convolve(np.pad(target, 40, mode="edge"), np.ones(81) / 81, mode="valid")
+    steer_cmd = np.convolve(rng.normal(0, 1, n + 200), np.ones(201) / 201, mode="valid")[:n] * 1.5
+    steer_cmd = np.clip(steer_cmd, -0.6, 0.6)
+    attacked = pwm_mask(t, **(pwm or {})) if (actuator_attack or sensor_attack) else np.zeros(n, bool)
+    throttle = np.zeros(n)
+    brake = np.zeros(n)
+    v, a, r, integ = float(target[0]), 0.0, 0.0, 0.0
+    speed, accel, yaw = np.zeros(n), np.zeros(n), np.zeros(n)
+    tau, alpha_yaw = 0.25, 0.8
+    for k in range(n):
+        speed[k], accel[k], yaw[k] = v, a, r
+        err = target[k] - v
+        integ = float(np.clip(integ + dt * err, -20, 20))
+        u = 0.25 * err + 0.03 * integ + 0.1
+        throttle[k] = float(np.clip(u, 0, 1))
+        brake[k] = float(np.clip(-u * 0.8, 0, 1))
+        T, B, S = throttle[k], brake[k], steer_cmd[k]
+        if attacked[k] and actuator_attack:
+            T = 0.0 if "throttle" in actuator_attack else T
+            B = 0.0 if "brake" in actuator_attack else B
+            S = 0.0 if "steer" in actuator_attack else S
+        force = 4500.0 * T * (1.0 - v / 70.0) - 9000.0 * B - 0.39 * v * v - (170.0 if v > 0.1 else 0.0)
+        a_target = force / mass
+        a = a + dt / tau * (a_target - a)
+        if v <= 0.0 and a < 0.0:
+            a = 0.0
+        r = alpha_yaw * r + 0.02 * v * S / (1.0 + 0.002 * v * v)
+        v = max(v + dt * a, 0.0)
+    meas = {"speed": speed, "yaw_rate": yaw, "accel": accel}
+    if noise:
+        nrng = np.random.default_rng(seed + 10_000)
+        meas = {k: x + nrng.normal(0, SIGMA[k], n) for k, x in meas.items()}
+        meas["speed"] = np.maximum(meas["speed"], 0.0)
+    if sensor_attack:
+        for name in sensor_attack:
+            meas[name] = np.where(attacked, 0.0, meas[name])
+    df = pd.DataFrame({"t": t, "throttle": throttle, "brake": brake, "steer": steer_cmd, **meas,
+                       "true_speed": speed, "true_yaw_rate": yaw, "true_accel": accel})
+    if actuator_attack or sensor_attack:
+        df["attack"] = attacked.astype(np.int8)
+    return df
+
+
+_MODEL = {}
+
+
+def trained_model(**config):
+    """A small model trained on plant drives, cached for the test session (keyed by config)."""
+    import vids
+
+    key = tuple(sorted(config.items()))
+    if key not in _MODEL:
+        opts = {"epochs": 60, **config}
+        _MODEL[key] = vids.train([drive(150.0, seed=s) for s in (1, 2, 3)], seed=0, **opts)
+    return _MODEL[key]

@@ -1,0 +1,65 @@
+"""``vids train`` and ``vids detect`` end to end (in-process CLI)."""
+
+import pandas as pd
+import pytest
+
+from _plant import drive
+from vids.cli import main
+from vids.trace import write_trace
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    paths = []
+    for s in (1, 2):
+        tr = drive(120.0, seed=40 + s)
+        tr["attack"] = 0
+        tr.loc[100:120, "attack"] = 1  # left out of training
+        p = d / f"train{s}.csv"
+        write_trace(tr, p)
+        paths.append(str(p))
+    attacked = d / "attacked.parquet"
+    write_trace(drive(60.0, seed=49, actuator_attack=("throttle", "brake"), pwm={"start": 10.0}), attacked)
+    model = d / "m.vids"
+    return d, paths, str(attacked), str(model)
+
+
+def test_train_then_detect(files, capsys):
+    d, paths, attacked, model = files
+    assert main(["train", *paths, "-o", model, "--seed", "3", "--epochs", "40", "--window", "8",
+                 "--false-alarm-rate", "0.01"]) == 0
+    out, err = capsys.readouterr()
+    assert "thresholds t1" in out and "epoch" in out and "ukf-mlp" in out and "kf-physics" in out
+    assert "training on" in err
+    for method in ("ukf-mlp", "kf-physics"):
+        verdicts = d / f"v-{method}.csv"
+        assert main(["detect", "--model", model, attacked, "-o", str(verdicts), "--method", method]) == 0
+        line = capsys.readouterr().out.strip().splitlines()[-1]
+        assert line.startswith("samples 1200, alarms") and "f1" in line and "tp_rate" in line
+        v = pd.read_csv(verdicts)
+        assert list(v.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "attack"]
+        assert len(v) == 1200
+    verdicts = d / "v.parquet"
+    assert main(["detect", "--model", model, attacked, "-o", str(verdicts), "--no-adapt", "--threshold", "1e9"]) == 0
+    assert "alarms 0 " in capsys.readouterr().out
+    assert pd.read_parquet(verdicts)["alarm"].sum() == 0
+
+
+def test_user_errors_exit_2(files, capsys, tmp_path):
+    d, paths, attacked, model = files
+    bad = tmp_path / "bad.vids"
+    bad.write_bytes(b"garbage")
+    assert main(["detect", "--model", str(bad), attacked, "-o", str(tmp_path / "v.csv")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and len(err.strip().splitlines()) == 1
+    slow = tmp_path / "slow.csv"
+    write_trace(drive(20.0, seed=1, dt=0.1), slow)
+    if not (d / "m.vids").exists():
+        assert main(["train", *paths, "-o", model, "--epochs", "5"]) == 0
+    assert main(["detect", "--model", model, str(slow), "-o", str(tmp_path / "v.csv")]) == 2
+    assert "trained at 20 Hz" in capsys.readouterr().err
+    odd = tmp_path / "odd.csv"
+    write_trace(drive(20.0, seed=1, dt=1 / 30), odd)
+    assert main(["train", str(odd), "-o", str(tmp_path / "x.vids")]) == 2
+    assert "50 ms lead" in capsys.readouterr().err
