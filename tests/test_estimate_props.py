@@ -55,11 +55,11 @@ def test_update_leaves_out_missing_components():
 def test_guarded_cholesky(seed):
     rng = np.random.default_rng(seed)
     A = _spd(rng)
-    L = np.empty((3, 3))
-    assert guarded_cholesky(A, L) == 0
+    L, B = np.empty((3, 3)), np.empty((3, 3))
+    assert guarded_cholesky(A, L, B) == 0
     np.testing.assert_allclose(L @ L.T, A, rtol=1e-12, atol=1e-12)
     bad = A - (np.linalg.eigvalsh(A).max() * 2) * np.outer([1, 0, 0], [1, 0, 0])  # indefinite
-    assert guarded_cholesky(bad, L) > 0
+    assert guarded_cholesky(bad, L, B) > 0
     assert np.isfinite(L).all() and np.all(np.diag(L) > 0)
 
 
@@ -69,7 +69,7 @@ def test_condition_covariance_keeps_spd(seed, scale):
     rng = np.random.default_rng(seed)
     P = _spd(rng, scale=np.sqrt(scale))
     P[0, 1] += 1e-9  # slightly asymmetric
-    condition_covariance(P, 1e-6, 1e4)
+    condition_covariance(P, 1e-6, 1e4, np.empty(3))
     assert np.array_equal(P, P.T)
     d = np.diag(P)
     assert np.all(d >= 1e-6 * (1 - 1e-12)) and np.all(d <= 1e4 * (1 + 1e-12))

@@ -30,7 +30,7 @@ def test_gradient_matches_finite_differences():
     theta = init_params(7, rng)
     z, target = rng.normal(size=5), 0.3
     g = np.zeros_like(theta)
-    mlp_accumulate_grad(theta, 7, z, target, 1.0, g)
+    mlp_accumulate_grad(theta, 7, z, target, 1.0, g, np.empty(7))
     num = np.empty_like(theta)
     h = 1e-6
     for p in range(len(theta)):

@@ -18,7 +18,7 @@ def _feed(mon, rows):
 
 
 def _covariance(mon):
-    return mon._state.fs[K.F_P:K.F_P + 9].reshape(3, 3)
+    return mon._state.P
 
 
 @pytest.mark.parametrize("method", ["ukf-mlp", "kf-physics"])

@@ -62,20 +62,20 @@ def test_engine_braking_when_the_throttle_is_released():
     n = int(5 * RATE)
     in_gear = run_plant(constant(n), speed=20.0)
     neutral = run_plant(constant(n), speed=20.0, neutral=np.ones(n))
-    extra = neutral["true_speed"].iloc[-1] - in_gear["true_speed"].iloc[-1]
-    assert extra > 0.5  # at least 0.1 m/s^2 more deceleration in gear
-    assert in_gear["true_accel"].iloc[10:].max() < -0.3
+    early = slice(10, 20)  # 0.5-1 s: the throttle has closed, the speeds are still close
+    extra = neutral["true_accel"].iloc[early].mean() - in_gear["true_accel"].iloc[early].mean()
+    assert extra > 0.15  # engine drag through the gearbox
+    assert in_gear["true_accel"].iloc[early].max() < -0.35
 
 
 def test_grade_adds_g_sin_theta():
     n = int(3 * RATE)
     theta = math.atan(0.06)
-    flat = run_plant(constant(n), speed=20.0, neutral=np.ones(n))
-    uphill = run_plant(constant(n), speed=20.0, neutral=np.ones(n), route=straight_route(2000.0, grade=theta))
+    up = run_plant(constant(n), speed=20.0, neutral=np.ones(n), route=straight_route(2000.0, grade=theta))
     m_eff = CAR.mass + CAR.wheel_inertia / CAR.wheel_radius**2
-    expected = CAR.mass * GRAVITY * (math.sin(theta) - CAR.rolling_coeff * (1 - math.cos(theta))) / m_eff
-    diff = (flat["true_accel"] - uphill["true_accel"]).to_numpy()[1:]
-    np.testing.assert_allclose(diff, expected, rtol=5e-3)
+    v = up["true_speed"].to_numpy()[1:]
+    force = CAR.rolling_force * math.cos(theta) + CAR.air_coeff * v**2 + CAR.mass * GRAVITY * math.sin(theta)
+    np.testing.assert_allclose(-up["true_accel"].to_numpy()[1:], force / m_eff, rtol=2e-3)
 
 
 def test_full_brake_deceleration_and_standstill_hold():
@@ -133,12 +133,17 @@ def rk4(f, x, dt):
 
 @pytest.mark.parametrize("speed", [8.0, 15.0, 25.0, 35.0])
 def test_step_steer_yaw_rate_matches_commonroad_single_track(speed):
-    """Step steer of 0.01 rad at constant speed: yaw rate within 2 % of CommonRoad's throughout, 0.2 % at steady state."""
+    """Step steer (a_y <= 1.5 m/s^2) at constant speed: yaw rate within 2 % of CommonRoad's throughout.
+
+    CommonRoad's ``vehicle_dynamics_st`` (linear tyres, vehicle 2) and our single-track
+    model with Pacejka tyres of the same cornering stiffness, both integrated by RK4;
+    at steady state within 0.2 %.
+    """
     from vehiclemodels.vehicle_dynamics_st import vehicle_dynamics_st
 
     p, car = commonroad_matched()
     params = pack_vehicle(car).scalars
-    delta, dt = 0.01, 0.002
+    delta, dt = min(0.01, 1.5 * car.wheelbase / speed**2), 0.002  # lateral acceleration <= 1.5 m/s^2
     ref = np.array([0, 0, delta, speed, 0, 0, 0.0])  # x, y, delta, v, psi, r, beta
     ours = np.zeros(2)  # v_y, r
 
@@ -159,7 +164,7 @@ def test_step_steer_yaw_rate_matches_commonroad_single_track(speed):
     assert steady == pytest.approx(speed * delta / car.wheelbase, rel=1e-3)  # CommonRoad's car is neutral steer
     assert r_ours[-1] == pytest.approx(steady, rel=2e-3)
     assert np.max(np.abs(r_ours - r_ref)) < 0.02 * abs(steady)
-    assert np.arctan2(ours[0], speed) == pytest.approx(ref[6], abs=0.1 * abs(ref[6]) + 2e-4)  # side slip
+    assert np.arctan2(ours[0], speed) == pytest.approx(ref[6], rel=0.05, abs=2e-5)  # side slip
 
 
 def test_full_plant_yaw_gain_matches_commonroad_at_low_lateral_acceleration():
@@ -168,7 +173,7 @@ def test_full_plant_yaw_gain_matches_commonroad_at_low_lateral_acceleration():
     n = int(40 * RATE)
     cmd = constant(n, throttle=0.17, steer=0.02)
     tr = run_plant(cmd, vehicle=car, speed=20.0)
-    last = tr.iloc[-RATE.__int__():]
+    last = tr.iloc[-int(RATE):]
     v, r, delta = last["true_speed"].mean(), last["true_yaw_rate"].mean(), last["road_wheel_angle"].mean()
     assert v * r < 2.0  # low lateral acceleration
     assert r / delta == pytest.approx(v / car.wheelbase, rel=0.01)

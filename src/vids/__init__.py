@@ -28,8 +28,8 @@ __all__ = [
 
 
 def __getattr__(name: str):  # lazy: keep `import vids` fast (numba compiles on demand)
+    # (the simulator is the subpackage vids.simulate: ``from vids.simulate import simulate``)
     lazy = {
-        "simulate": ("vids.simulate", "simulate"),
         "train": ("vids.pipeline", "train"),
         "load_model": ("vids.pipeline", "load_model"),
         "Model": ("vids.pipeline", "Model"),

@@ -161,7 +161,7 @@ def load_attack_file(path: str | os.PathLike) -> list[Attack]:
         raise SpecError(f"{p}: unknown top-level key {extra[0]!r} (an attack file holds [[attack]] tables)")
     tables = doc.get("attack")
     if not isinstance(tables, list) or not tables:
-        raise SpecError(f"{p}: no [[attack]] tables (each needs kind, targets, and optionally start, period, duty, end)")
+        raise SpecError(f"{p}: no [[attack]] tables (each needs kind and targets; start, period, duty, end optional)")
     attacks = []
     for i, table in enumerate(tables, start=1):
         try:

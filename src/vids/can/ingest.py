@@ -287,7 +287,7 @@ def ingest_frames(
         channels=dict(counts.channels),
         decoded_by_message=dict(counts.decoded_by_message),
         failed_by_message=dict(counts.failed_by_message),
-        unknown_ids={f"0x{i:X}": n for i, n in counts.unknown_ids.most_common(10)},
+        unknown_ids={f"0x{i:X}": n for i, n in counts.unknown_ids.most_common()},
         clipped={c: counts.clipped.get(c, 0) for c in plan.mapped},
         stale={c: hold.stale[COLUMNS.index(c)] for c in present},
         missing_columns=missing,

@@ -41,7 +41,8 @@ from vids.can.logs import read_frames
 from vids.can.mapping import COLUMNS
 from vids.can.resample import GridSample, ZeroOrderHold
 
-__all__ = ["LiveDecoder", "LiveReport", "open_bus", "replay", "run_bus", "read_frames"]
+__all__ = ["LiveDecoder", "LiveReport", "MonitorReport", "monitor_bus", "open_bus", "read_frames", "replay", "run_bus",
+           "verdict_record"]
 
 
 class LiveDecoder:
@@ -188,3 +189,61 @@ def replay(bus, frames, speed: float = 1.0, stop: threading.Event | None = None)
         bus.send(msg)
         sent += 1
     return sent
+
+
+def _json_number(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def verdict_record(sample: dict, verdict, t_start: float | None) -> dict:
+    """One verdict as a JSON-ready dict: trace time, log time, alarm, statistics, residuals."""
+    r = verdict.residual
+    return {
+        "t": round(float(sample["t"]), 9),
+        "t_log": None if t_start is None else round(t_start + float(sample["t"]), 6),
+        "alarm": int(bool(verdict.alarm)),
+        "s1": _json_number(verdict.s1),
+        "s2": _json_number(verdict.s2),
+        "r_speed": _json_number(r.speed),
+        "r_yaw_rate": _json_number(r.yaw_rate),
+        "r_accel": _json_number(r.accel),
+    }
+
+
+@dataclass(frozen=True)
+class MonitorReport:
+    """A live monitoring session: the bus side (:class:`LiveReport`) and the verdicts."""
+
+    live: LiveReport
+    verdicts: int
+    alarms: int
+
+
+def monitor_bus(
+    bus,
+    live: LiveDecoder,
+    monitor,
+    on_verdict: Callable[[dict, object], None] | None = None,
+    *,
+    duration: float | None = None,
+    stop: threading.Event | None = None,
+) -> MonitorReport:
+    """Decode ``bus`` and step ``monitor`` (anything with ``step(sample) -> verdict``).
+
+    Each completed grid sample goes to ``monitor.step``; ``on_verdict(sample,
+    verdict)`` sees every result.  The grid runs on the frames' own timestamps with
+    the same zero-order hold as :func:`vids.can.ingest`, so the verdicts equal
+    ``model.detect`` on the offline ingest of the same frames.
+    """
+    counts = {"verdicts": 0, "alarms": 0}
+
+    def on_sample(sample: dict) -> None:
+        verdict = monitor.step(sample)
+        counts["verdicts"] += 1
+        counts["alarms"] += int(bool(verdict.alarm))
+        if on_verdict is not None:
+            on_verdict(sample, verdict)
+
+    report = run_bus(bus, live, on_sample, duration=duration, stop=stop)
+    return MonitorReport(report, counts["verdicts"], counts["alarms"])

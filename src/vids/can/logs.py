@@ -51,7 +51,9 @@ def log_format(path: str | os.PathLike) -> str:
 
 
 def read_frames(path: str | os.PathLike) -> Iterator:
-    """Yield the :class:`can.Message` frames of a log file, in file order.
+    """The :class:`can.Message` frames of a log file, in file order (an iterator).
+
+    The file is checked and opened at once; records are read as they are iterated.
 
     Raises
     ------
@@ -79,6 +81,10 @@ def read_frames(path: str | os.PathLike) -> Iterator:
         reader = can.LogReader(src)
     except Exception as exc:
         raise InputError(f"cannot open as {FORMATS[suffix]} ({type(exc).__name__}: {str(exc)[:100]})", file=src) from None
+    return _frames(reader, src, suffix)
+
+
+def _frames(reader, src: str, suffix: str) -> Iterator:
     count = 0
     try:
         with reader:

@@ -117,7 +117,7 @@ def _emit(state: HoldState, params: HoldParams, until: float, inclusive: bool):
     n = len(params.required)
     while True:
         g = grid_time(k, f)
-        if not (g <= until if inclusive else g <= until):
+        if not (g <= until if inclusive else g < until):
             break
         if not started:
             if any(params.required[i] and state.stamps[i] == -math.inf for i in range(n)):
@@ -132,6 +132,7 @@ def _emit(state: HoldState, params: HoldParams, until: float, inclusive: bool):
             k_end = first_index_at_or_after(until, f)
             if inclusive and grid_time(k_end, f) == until:
                 k_end += 1
+            k_end = max(k_end, k + 1)
             gap += k_end - k
             k = k_end
             continue

@@ -45,15 +45,16 @@ def register(subparsers, name: str) -> None:
 
 
 def run(args) -> int:
-    from vids.can.ingest import ingest, resolve_setup
+    from vids.can.ingest import check_rate, ingest_frames, resolve_setup
+    from vids.can.logs import read_frames
     from vids.can.mapping import format_mapping
     from vids.errors import InputError, VidsError
     from vids.trace.io import CSV_SUFFIXES, PARQUET_SUFFIXES, atomic_path, write_table
 
     if args.car is None and args.mapping is None:
         raise VidsError("give --car NAME or --mapping FILE (with --dbc FILE unless the mapping names its DBC)")
+    setup = resolve_setup(args.car, args.dbc, args.mapping)
     if args.show_mapping:
-        setup = resolve_setup(args.car, args.dbc, args.mapping)
         sys.stdout.write(format_mapping(setup.mapping))
         return 0
     if not args.log:
@@ -62,9 +63,11 @@ def run(args) -> int:
         raise VidsError("give the output trace with -o TRACE")
     if Path(args.output).suffix.lower() not in CSV_SUFFIXES | PARQUET_SUFFIXES:
         raise InputError("unknown trace format: use .csv or .parquet", file=args.output)
+    rate = check_rate(args.rate)
     channel = "mapping" if args.channel is None else (None if args.channel == "any" else args.channel)
+    frames = read_frames(args.log)
     sys.stderr.write(f"reading {args.log} ...\n")
-    result = ingest(args.log, car=args.car, dbc=args.dbc, mapping=args.mapping, rate_hz=args.rate, channel=channel)
+    result = ingest_frames(frames, setup, rate, channel=channel, source=args.log)
     write_table(result.trace, args.output)
     if args.report:
         with atomic_path(args.report) as tmp:

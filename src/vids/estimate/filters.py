@@ -24,8 +24,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from vids.estimate.kf import kf_predict, kf_update
-from vids.estimate.sigma import MerwePoints, sigma_points, unscented_transform
-from vids.estimate.ukf import ukf_update
+from vids.estimate.sigma import MerwePoints, unscented_transform
+from vids.estimate.ukf import N_MATS, N_VEC, ukf_update
 
 
 class Belief(NamedTuple):
@@ -51,11 +51,16 @@ class Estimator(Protocol):
     def update(self, belief: Belief, measurement: np.ndarray) -> tuple[Belief, Innovation]: ...
 
 
+def _scratch(n):
+    return np.empty((N_MATS, n, n)), np.empty(N_VEC)
+
+
 def _update(kernel, belief: Belief, measurement, *args):
     z = np.asarray(measurement, dtype=float)
     x, P = belief.mean.copy(), belief.cov.copy()
-    y, S = np.empty(3), np.empty((3, 3))
-    nis = kernel(x, P, z, np.isfinite(z), *args, y, S)
+    y, S = np.empty(len(z)), np.empty((len(z), len(z)))
+    n = len(x)
+    nis = kernel(x, P, z, np.isfinite(z).astype(float), *args, y, S, *_scratch(n))
     return Belief(x, P), Innovation(y, S, float(nis))
 
 
@@ -70,16 +75,15 @@ class UnscentedEstimator:
     points: MerwePoints = MerwePoints(3)
 
     def predict(self, belief, throttle, brake, steer):
-        sig = np.empty((7, 3))
-        sigma_points(belief.mean, belief.cov, self.points.lam, sig)
+        sig = self.points.sigma_points(belief.mean, belief.cov)
         sig_f = np.array([self.dynamics.transition(s, throttle, brake, steer, self.dt) for s in sig])
         x, P = np.empty(3), np.empty((3, 3))
         unscented_transform(sig_f, self.points.Wm, self.points.Wc, np.asarray(self.process_noise, float), x, P)
         return Belief(x, P)
 
     def update(self, belief, measurement):
-        return _update(ukf_update, belief, measurement, np.asarray(self.measurement_noise, float),
-                       self.points.lam, self.points.Wm, self.points.Wc)
+        return _update(lambda *a: ukf_update(*a[:10], np.empty((7, 3)), *a[10:]), belief, measurement,
+                       np.asarray(self.measurement_noise, float), self.points.lam, self.points.Wm, self.points.Wc)
 
 
 @dataclass(frozen=True)
@@ -94,7 +98,7 @@ class KalmanEstimator:
     def predict(self, belief, throttle, brake, steer):
         F, g = self.dynamics.matrices(throttle, brake, self.dt)
         x, P = belief.mean.copy(), belief.cov.copy()
-        kf_predict(x, P, F, g, np.asarray(self.process_noise, float))
+        kf_predict(x, P, F, g, np.asarray(self.process_noise, float), *_scratch(3))
         return Belief(x, P)
 
     def update(self, belief, measurement):

@@ -1,6 +1,7 @@
 """Small dense linear algebra for the filter kernels (numba): SPD solve, symmetrise, bound.
 
-Symbols: ``S`` a symmetric positive definite matrix, ``B`` right-hand sides.
+Symbols: ``S`` a symmetric positive definite matrix, ``B`` right-hand sides,
+``L``/``T`` scratch matrices (the kernels never allocate in the hot path).
 """
 
 from __future__ import annotations
@@ -12,18 +13,16 @@ from vids.estimate.sigma import guarded_cholesky
 
 
 @njit(cache=True)
-def solve_spd(S, B, X):
-    """Solve ``S X = B`` for SPD ``S`` by (guarded) Cholesky; ``B``, ``X`` of shape (m, k)."""
-    m = S.shape[0]
-    L = np.empty((m, m))
-    guarded_cholesky(S, L)
-    k = B.shape[1]
-    for c in range(k):
+def solve_lower_mat(L, B, X):
+    """Solve ``L L^T X = B`` (``L`` lower Cholesky factor; ``B``, ``X`` of shape (m, k))."""
+    m = L.shape[0]
+    for c in range(B.shape[1]):
         for i in range(m):  # forward: L y = b
             s = B[i, c]
             for j in range(i):
                 s -= L[i, j] * X[j, c]
             X[i, c] = s / L[i, i]
+    for c in range(B.shape[1]):
         for i in range(m - 1, -1, -1):  # back: L^T x = y
             s = X[i, c]
             for j in range(i + 1, m):
@@ -32,13 +31,37 @@ def solve_spd(S, B, X):
 
 
 @njit(cache=True)
-def condition_covariance(P, floor, ceiling):
+def solve_lower_vec(L, b, x):
+    """Solve ``L L^T x = b`` for a vector ``b``."""
+    m = L.shape[0]
+    for i in range(m):
+        s = b[i]
+        for j in range(i):
+            s -= L[i, j] * x[j]
+        x[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):
+        s = x[i]
+        for j in range(i + 1, m):
+            s -= L[j, i] * x[j]
+        x[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def solve_spd(S, B, X, L, T):
+    """Solve ``S X = B`` for SPD ``S`` by (guarded) Cholesky; ``L``, ``T`` m x m scratch."""
+    guarded_cholesky(S, L, T)
+    solve_lower_mat(L, B, X)
+
+
+@njit(cache=True)
+def condition_covariance(P, floor, ceiling, d):
     """Symmetrise ``P`` in place and keep its diagonal within ``[floor, ceiling]``.
 
     A diagonal entry outside the band is moved onto it by the congruence
     ``D P D`` (``D`` diagonal, positive), which keeps ``P`` positive semi-definite
     and its correlations unchanged.  Non-finite entries reset ``P`` to
-    ``ceiling * I``.  Returns True when anything beyond symmetrising was done.
+    ``ceiling * I``.  ``d`` is scratch (length n).  Returns True when anything
+    beyond symmetrising was done.
     """
     n = P.shape[0]
     finite = True
@@ -58,8 +81,8 @@ def condition_covariance(P, floor, ceiling):
             P[i, j] = a
             P[j, i] = a
     changed = False
-    d = np.ones(n)
     for i in range(n):
+        d[i] = 1.0
         p = P[i, i]
         if p < floor:
             d[i] = np.sqrt(floor / p) if p > 0.0 else 0.0

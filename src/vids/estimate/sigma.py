@@ -72,8 +72,10 @@ class MerwePoints:
         return w
 
     def sigma_points(self, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
-        out = np.empty((2 * self.n + 1, self.n))
-        sigma_points(np.asarray(mean, float), np.asarray(cov, float), self.lam, out)
+        n = self.n
+        out = np.empty((2 * n + 1, n))
+        sigma_points(np.asarray(mean, float), np.asarray(cov, float), self.lam, out,
+                     np.empty((n, n)), np.empty((n, n)), np.empty((n, n)))
         return out
 
 
@@ -100,10 +102,10 @@ def cholesky_lower(A, L):
 
 
 @njit(cache=True)
-def guarded_cholesky(A, L):
+def guarded_cholesky(A, L, B):
     """Cholesky of ``A``; on failure retry with diagonal jitter growing tenfold (1e-12 ... 1e-3 of
-    the largest diagonal), finally the diagonal square roots.  Returns the number of retries
-    (0 when ``A`` was factorised as is)."""
+    the largest diagonal), finally the diagonal square roots.  ``B`` is scratch (n x n).
+    Returns the number of retries (0 when ``A`` was factorised as is)."""
     if cholesky_lower(A, L):
         return 0
     n = A.shape[0]
@@ -112,7 +114,9 @@ def guarded_cholesky(A, L):
         scale = max(scale, abs(A[i, i]))
     if not scale > 0.0 or not np.isfinite(scale):
         scale = 1.0
-    B = A.copy()
+    for i in range(n):
+        for j in range(n):
+            B[i, j] = A[i, j]
     jitter = 1e-12 * scale
     for attempt in range(1, 11):
         for i in range(n):
@@ -128,12 +132,16 @@ def guarded_cholesky(A, L):
 
 
 @njit(cache=True)
-def sigma_points(x, P, lam, sig):
-    """Write the ``2n+1`` Merwe points of ``(x, P)`` into the rows of ``sig``; returns Cholesky retries."""
+def sigma_points(x, P, lam, sig, A, L, B):
+    """Write the ``2n+1`` Merwe points of ``(x, P)`` into the rows of ``sig``; returns Cholesky retries.
+
+    ``A``, ``L``, ``B`` are n x n scratch (no allocation in the hot path)."""
     n = x.shape[0]
-    A = P * (n + lam)
-    L = np.empty((n, n))
-    retries = guarded_cholesky(A, L)
+    c = n + lam
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = P[i, j] * c
+    retries = guarded_cholesky(A, L, B)
     for i in range(n):
         sig[0, i] = x[i]
     for k in range(n):

@@ -24,7 +24,11 @@ propagated points and so left :math:`Q` out of :math:`S`.
 
 Here :math:`h` is the identity (the three sensors measure the state), applied
 to the present components only (``mask``), so a reading that is missing is
-left out of the update.  NIS is :math:`y^T S^{-1} y`.
+left out of the update (implemented by making :math:`S` block-diagonal with
+identity blocks for absent readings, :func:`masked_innovation_cov`, which is
+exactly the update with the present readings alone).  NIS is
+:math:`y^T S^{-1} y`.  Kernels take preallocated scratch (``work``) so the hot
+path never allocates (and never reshapes: numba's reshape costs ~50 ns).
 """
 
 from __future__ import annotations
@@ -32,80 +36,171 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vids.estimate.linalg import solve_spd
-from vids.estimate.sigma import sigma_points
+from vids.estimate.linalg import solve_lower_mat, solve_lower_vec
+from vids.estimate.sigma import guarded_cholesky, sigma_points
+
+
+#: scratch a :func:`ukf_update` / :func:`kf_update` needs: matrices (n x n) and vector floats
+N_MATS, N_VEC = 10, 16
 
 
 @njit(cache=True)
-def ukf_update(x, P, z, mask, R, lam, Wm, Wc, y_out, S_out):
+def masked_innovation_cov(S, mask):
+    """Make ``S`` block-diagonal: identity rows/columns for absent components.
+
+    The update then equals the update with the present components only: the
+    inverse is block-diagonal too, and absent residuals and cross covariances are
+    set to zero, so their gain columns vanish."""
+    m = S.shape[0]
+    for a in range(m):
+        if mask[a] == 0.0:
+            for b in range(m):
+                S[a, b] = 0.0
+                S[b, a] = 0.0
+            S[a, a] = 1.0
+
+
+@njit(cache=True)
+def finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph):
+    """Shared tail of both updates: gain, state, covariance, outputs; returns the NIS.
+
+    ``PxzT`` is the transposed cross covariance (absent rows zero); ``M``
+    (>= 5 matrices) and ``v`` (>= 2n floats) are scratch.  With ``joseph`` the
+    covariance uses the Joseph form ``(I - K)P(I - K)^T + K R K^T`` (as
+    filterpy's KalmanFilter), otherwise ``P - K S K^T`` (as filterpy's UKF).
+    Measurement and state dimensions are equal (identity measurement)."""
+    n = x.shape[0]
+    KT, L, T, A, AP = M[0], M[1], M[2], M[3], M[4]
+    yv = v[0:n]
+    Siy = v[n:2 * n]
+    for a in range(n):
+        y_out[a] = np.nan
+        for b in range(n):
+            S_out[a, b] = S[a, b] if (mask[a] != 0.0 and mask[b] != 0.0) else 0.0
+        if mask[a] != 0.0:
+            yv[a] = z[a] - zp[a]
+            y_out[a] = yv[a]
+        else:
+            yv[a] = 0.0
+    masked_innovation_cov(S, mask)
+    guarded_cholesky(S, L, T)
+    solve_lower_mat(L, PxzT, KT)  # S K^T = Pxz^T
+    solve_lower_vec(L, yv, Siy)
+    nis = 0.0
+    for a in range(n):
+        nis += yv[a] * Siy[a]
+    for i in range(n):
+        s = 0.0
+        for a in range(n):
+            s += KT[a, i] * yv[a]
+        x[i] += s
+    if not joseph:
+        for a in range(n):  # A = S K^T
+            for j in range(n):
+                s = 0.0
+                for b in range(n):
+                    s += S[a, b] * KT[b, j]
+                A[a, j] = s
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for a in range(n):
+                    s += KT[a, i] * A[a, j]
+                P[i, j] -= s
+    else:
+        for i in range(n):  # A = I - K H
+            for j in range(n):
+                A[i, j] = (1.0 if i == j else 0.0) - KT[j, i]
+        for i in range(n):  # AP = (I - K H) P
+            for j in range(n):
+                s = 0.0
+                for k in range(n):
+                    s += A[i, k] * P[k, j]
+                AP[i, j] = s
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for k in range(n):
+                    s += AP[i, k] * A[j, k]
+                for a in range(n):
+                    ka = KT[a, i]
+                    if ka != 0.0:
+                        for b in range(n):
+                            s += ka * R[a, b] * KT[b, j]
+                P[i, j] = s
+    return nis
+
+
+@njit(cache=True)
+def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
+    """Update for the identity measurement in closed form: ``S = P + R``, ``Pxz = P``.
+
+    For ``h(x) = x`` the unscented measurement transform of points re-drawn from
+    ``(x, P)`` is exact (the points' weighted mean and covariance are ``x`` and ``P``),
+    so this equals :func:`ukf_update` to rounding (tests check both, and filterpy);
+    the fused monitor kernel uses it to save a Cholesky factorisation per sample.
+    ``joseph`` picks the covariance form (see :func:`finish_update`)."""
+    n = x.shape[0]
+    present = 0
+    for a in range(n):
+        if mask[a] != 0.0:
+            present += 1
+    if present == 0:
+        for a in range(n):
+            y_out[a] = np.nan
+            for b in range(n):
+                S_out[a, b] = 0.0
+        return 0.0
+    S, PxzT = M[5], M[6]
+    zp = v[2 * n:3 * n]
+    for a in range(n):
+        zp[a] = x[a]
+        for b in range(n):
+            S[a, b] = P[a, b] + R[a, b]
+        for i in range(n):
+            PxzT[a, i] = P[a, i] if mask[a] != 0.0 else 0.0
+    return finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph)
+
+
+@njit(cache=True)
+def ukf_update(x, P, z, mask, R, lam, Wm, Wc, y_out, S_out, sig, M, v):
     """Unscented update of ``(x, P)`` in place with the present components of ``z``.
 
-    ``y_out`` (length of ``z``) receives the innovation, NaN where absent;
-    ``S_out`` the innovation covariance (rows/columns of absent components
-    zero).  Returns the NIS (0 when nothing is present).
+    ``mask[i] != 0`` marks present readings; ``y_out`` receives the innovation
+    (NaN where absent), ``S_out`` its covariance (absent rows/columns zero).
+    Scratch: ``sig`` (2n+1, n), ``M`` (:data:`N_MATS`, n, n), ``v``
+    (:data:`N_VEC`).  Returns the NIS (0 when nothing is present).
     """
     n = x.shape[0]
-    nz = z.shape[0]
-    idx = np.empty(nz, dtype=np.int64)
-    m = 0
-    for i in range(nz):
-        y_out[i] = np.nan
-        for j in range(nz):
-            S_out[i, j] = 0.0
-        if mask[i]:
-            idx[m] = i
-            m += 1
-    if m == 0:
+    present = 0
+    for a in range(n):
+        if mask[a] != 0.0:
+            present += 1
+    if present == 0:
+        for a in range(n):
+            y_out[a] = np.nan
+            for b in range(n):
+                S_out[a, b] = 0.0
         return 0.0
     N = 2 * n + 1
-    sig = np.empty((N, n))
-    sigma_points(x, P, lam, sig)
-    zp = np.zeros(m)
-    for a in range(m):
+    S, PxzT = M[5], M[6]
+    zp = v[2 * n:3 * n]
+    sigma_points(x, P, lam, sig, M[7], M[8], M[9])  # re-drawn from the prior (filterpy 2.0.0 form)
+    for a in range(n):  # h is the identity: measurement a is state component a
+        s = 0.0
         for k in range(N):
-            zp[a] += Wm[k] * sig[k, idx[a]]
-    S = np.empty((m, m))
-    for a in range(m):
-        for b in range(m):
+            s += Wm[k] * sig[k, a]
+        zp[a] = s
+    for a in range(n):
+        for b in range(n):
             s = 0.0
             for k in range(N):
-                s += Wc[k] * (sig[k, idx[a]] - zp[a]) * (sig[k, idx[b]] - zp[b])
-            S[a, b] = s + R[idx[a], idx[b]]
-    PxzT = np.empty((m, n))
-    for a in range(m):
+                s += Wc[k] * (sig[k, a] - zp[a]) * (sig[k, b] - zp[b])
+            S[a, b] = s + R[a, b]
         for i in range(n):
             s = 0.0
-            for k in range(N):
-                s += Wc[k] * (sig[k, i] - x[i]) * (sig[k, idx[a]] - zp[a])
+            if mask[a] != 0.0:
+                for k in range(N):
+                    s += Wc[k] * (sig[k, i] - x[i]) * (sig[k, a] - zp[a])
             PxzT[a, i] = s
-    KT = np.empty((m, n))
-    solve_spd(S, PxzT, KT)  # S K^T = Pxz^T
-    y = np.empty((m, 1))
-    for a in range(m):
-        y[a, 0] = z[idx[a]] - zp[a]
-    Siy = np.empty((m, 1))
-    solve_spd(S, y, Siy)
-    nis = 0.0
-    for a in range(m):
-        nis += y[a, 0] * Siy[a, 0]
-        y_out[idx[a]] = y[a, 0]
-        for b in range(m):
-            S_out[idx[a], idx[b]] = S[a, b]
-    for i in range(n):
-        for a in range(m):
-            x[i] += KT[a, i] * y[a, 0]
-    # P -= K S K^T
-    SKT = np.empty((m, n))
-    for a in range(m):
-        for j in range(n):
-            s = 0.0
-            for b in range(m):
-                s += S[a, b] * KT[b, j]
-            SKT[a, j] = s
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for a in range(m):
-                s += KT[a, i] * SKT[a, j]
-            P[i, j] -= s
-    return nis
+    return finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, False)

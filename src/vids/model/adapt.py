@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vids.model.mlp import adam_update, mlp_accumulate_grad
+from vids.model.mlp import adam_update_corrected, mlp_accumulate_grad
 from vids.model.transition import normalise_inputs
 
 
@@ -58,18 +58,25 @@ def adapt_rate(residual_norm, learning_rate: float = 1e-3, s_rate: float = 10.0)
 
 
 @njit(cache=True)
-def adapt_step(theta, m, v, step, past_inputs, accel_now, hidden, norm, residual_norm, lr, s_rate,
-               grad_clip, beta1, beta2, eps):
-    """One bounded Adam step on one pair; returns the learning rate used (0 if skipped)."""
+def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, norm, residual_norm, lr, s_rate,
+               grad_clip, beta1, beta2, eps, work):
+    """One bounded Adam step on one pair; returns the learning rate used (0 if skipped).
+
+    ``beta1_t``, ``beta2_t`` are :math:`\\beta_1^t, \\beta_2^t` at this step (the caller keeps the
+    running products); ``work`` is scratch of at least ``len(theta) + hidden + 5`` floats."""
     e = np.exp(-s_rate * residual_norm)
     rate = lr * e / (1.0 + e)  # = lr (1 - sigmoid(s_rate |r|)), accurate for large |r|
     if not rate > 0.0:
         return 0.0
-    z = np.empty(5)
+    P = theta.shape[0]
+    g = work[:P]
+    pre = work[P:P + hidden]
+    z = work[P + hidden:P + hidden + 5]
+    for p in range(P):
+        g[p] = 0.0
     normalise_inputs(past_inputs, norm, z)
     target = (accel_now - norm[20]) / norm[21]
-    g = np.zeros(theta.shape[0])
-    mlp_accumulate_grad(theta, hidden, z, target, 1.0, g)
+    mlp_accumulate_grad(theta, hidden, z, target, 1.0, g, pre)
     gn = 0.0
     for p in range(g.shape[0]):
         gn += g[p] * g[p]
@@ -79,5 +86,6 @@ def adapt_step(theta, m, v, step, past_inputs, accel_now, hidden, norm, residual
     if gn > grad_clip:
         for p in range(g.shape[0]):
             g[p] *= grad_clip / gn
-    adam_update(theta, g, m, v, step, rate, beta1, beta2, eps, rate)
+    adam_update_corrected(theta, g, m, v, rate / (1.0 - beta1_t), 1.0 / np.sqrt(1.0 - beta2_t), beta1, beta2, eps,
+                          rate)
     return rate

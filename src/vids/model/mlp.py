@@ -116,11 +116,12 @@ def mlp_forward(theta, hidden, z):
 
 
 @njit(cache=True)
-def mlp_accumulate_grad(theta, hidden, z, target, scale, g):
-    """Add ``scale * d(err^2)/d theta`` for one row to ``g``; return ``err = y_hat - target``."""
+def mlp_accumulate_grad(theta, hidden, z, target, scale, g, pre):
+    """Add ``scale * d(err^2)/d theta`` for one row to ``g``; return ``err = y_hat - target``.
+
+    ``pre`` is scratch of length ``hidden``."""
     o1 = N_IN * hidden
     o2 = o1 + hidden
-    pre = np.empty(hidden)
     out = theta[o2 + hidden]
     for j in range(hidden):
         a = theta[o1 + j]
@@ -144,13 +145,33 @@ def mlp_accumulate_grad(theta, hidden, z, target, scale, g):
 
 @njit(cache=True)
 def adam_update(theta, g, m, v, step, lr, beta1, beta2, eps, max_step):
-    """One Adam step (PyTorch form) at 1-based ``step``; each element moves at most ``max_step``."""
-    c1 = 1.0 - beta1 ** step
-    c2 = 1.0 - beta2 ** step
+    """One Adam step (PyTorch form) at 1-based ``step``; each element moves at most ``max_step``.
+
+    As ``torch.optim.Adam``: ``step_size = lr / (1 - beta1^t)``,
+    ``denom = sqrt(v) / sqrt(1 - beta2^t) + eps``, ``theta -= step_size * m / denom``."""
+    adam_update_corrected(theta, g, m, v, lr / (1.0 - beta1 ** step), 1.0 / np.sqrt(1.0 - beta2 ** step),
+                          beta1, beta2, eps, max_step)
+
+
+@njit(cache=True)
+def adam_update_corrected(theta, g, m, v, step_size, inv_sqrt_c2, beta1, beta2, eps, max_step):
+    """:func:`adam_update` with the bias corrections given (``lr / (1 - beta1^t)``,
+    ``1 / sqrt(1 - beta2^t)``).  Moments below 1e-150 (m) and 1e-300 (v) are flushed to zero:
+    a dead unit's decaying moments would otherwise sit in the denormal range, where every
+    floating-point operation is ~100 times slower."""
+    b1c = 1.0 - beta1
+    b2c = 1.0 - beta2
     for p in range(theta.shape[0]):
-        m[p] = beta1 * m[p] + (1.0 - beta1) * g[p]
-        v[p] = beta2 * v[p] + (1.0 - beta2) * g[p] * g[p]
-        delta = lr * (m[p] / c1) / (np.sqrt(v[p] / c2) + eps)
+        gp = g[p]
+        mp = beta1 * m[p] + b1c * gp
+        vp = beta2 * v[p] + b2c * gp * gp
+        if abs(mp) < 1e-150:
+            mp = 0.0
+        if vp < 1e-300:
+            vp = 0.0
+        m[p] = mp
+        v[p] = vp
+        delta = step_size * mp / (np.sqrt(vp) * inv_sqrt_c2 + eps)
         if delta > max_step:
             delta = max_step
         elif delta < -max_step:
@@ -163,6 +184,7 @@ def train_epoch(theta, hidden, m, v, step0, inputs, targets, perm, lr, batch, be
     """One epoch of minibatch Adam over ``perm``; returns the mean training loss."""
     n = perm.shape[0]
     g = np.zeros(theta.shape[0])
+    pre = np.empty(hidden)
     total = 0.0
     step = step0
     start = 0
@@ -172,7 +194,7 @@ def train_epoch(theta, hidden, m, v, step0, inputs, targets, perm, lr, batch, be
         scale = 1.0 / (stop - start)
         for b in range(start, stop):
             k = perm[b]
-            err = mlp_accumulate_grad(theta, hidden, inputs[k], targets[k], scale, g)
+            err = mlp_accumulate_grad(theta, hidden, inputs[k], targets[k], scale, g, pre)
             total += err * err
         step += 1
         adam_update(theta, g, m, v, step, lr, beta1, beta2, eps, np.inf)

@@ -40,10 +40,10 @@ import numpy as np
 from numba import njit
 
 from vids.detect.cusum import ACC_SIZE, window_push, window_reset, window_stats
-from vids.estimate.kf import kf_predict, kf_update
+from vids.estimate.kf import kf_predict
 from vids.estimate.linalg import condition_covariance
 from vids.estimate.sigma import sigma_points, unscented_transform
-from vids.estimate.ukf import ukf_update
+from vids.estimate.ukf import N_MATS, N_VEC, identity_update
 from vids.model.adapt import adapt_step
 from vids.model.transition import learned_transition, physics_matrices
 
@@ -75,11 +75,11 @@ C_PFLOOR, C_PCEIL, C_LIMIT = CFG["p_floor"], CFG["p_ceiling"], CFG["limit"]
 M_Q, M_R, M_P0 = 0, 1, 2
 
 FS, FS_SIZE = _layout((
-    ("x", 3), ("P", 9), ("t", 1), ("init", 1), ("cmd", 3), ("adam_step", 1),
+    ("x", 3), ("t", 1), ("init", 1), ("cmd", 3), ("beta_t", 2),
     ("feat_count", 1), ("feat_head", 1), ("s1", 1), ("s2", 1), ("alarm", 1), ("steps", 1),
 ))
-F_X, F_P, F_T, F_INIT, F_CMD = FS["x"], FS["P"], FS["t"], FS["init"], FS["cmd"]
-F_ADAM, F_FCOUNT, F_FHEAD = FS["adam_step"], FS["feat_count"], FS["feat_head"]
+F_X, F_T, F_INIT, F_CMD = FS["x"], FS["t"], FS["init"], FS["cmd"]
+F_BETA_T, F_FCOUNT, F_FHEAD = FS["beta_t"], FS["feat_count"], FS["feat_head"]
 F_S1, F_S2, F_ALARM, F_STEPS = FS["s1"], FS["s2"], FS["alarm"], FS["steps"]
 
 OUT, OUT_SIZE = _layout((
@@ -90,33 +90,48 @@ O_ALARM, O_S1, O_S2, O_R, O_NIS = OUT["alarm"], OUT["s1"], OUT["s2"], OUT["r"], 
 O_MISSING, O_RESET, O_BRIDGED, O_LR, O_X, O_S = (OUT["missing"], OUT["reset"], OUT["bridged"], OUT["lr"],
                                                  OUT["x"], OUT["S"])
 
+#: scratch: ``work`` floats (step locals, update vectors, predict, adaptation); ``smat`` 3 x 3
+#: matrices (update, then predict); ``sig`` two sets of 7 sigma points
+W_STEP, W_UPD, W_PRED, W_ADAPT = 0, 32, 32 + N_VEC, 48 + N_VEC + 32
+S_UPD, S_PRED, N_SMAT = 0, N_MATS, N_MATS + 5
+
 #: sample columns as :func:`run` takes them
 SAMPLE_COLUMNS = ("t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel")
 
 
 @dataclass
 class KernelState:
-    """The preallocated arrays one monitor owns (``theta``/``opt``: MLP weights, Adam moments)."""
+    """The preallocated arrays one monitor owns: scalars ``fs``, covariance ``P``, window
+    ``acc``/``ring``, MLP weights ``theta`` and Adam moments ``opt``, adaptation history
+    ``featq``, and scratch (``work``, ``smat``, ``sig``) so that no step allocates."""
 
     fs: np.ndarray
+    P: np.ndarray
     acc: np.ndarray
     ring: np.ndarray
     theta: np.ndarray
     opt: np.ndarray
     featq: np.ndarray
+    work: np.ndarray
+    smat: np.ndarray
+    sig: np.ndarray
 
     @classmethod
     def new(cls, window: int, theta: np.ndarray, lead: int) -> "KernelState":
         th = np.array(theta, dtype=np.float64, copy=True)
-        return cls(np.zeros(FS_SIZE), np.zeros(ACC_SIZE), np.zeros((int(window), 3)), th,
-                   np.zeros(2 * len(th)), np.zeros((max(int(lead), 1), 5)))
+        fs = np.zeros(FS_SIZE)
+        fs[F_BETA_T:F_BETA_T + 2] = 1.0  # beta^0
+        return cls(fs, np.zeros((3, 3)), np.zeros(ACC_SIZE), np.zeros((int(window), 3)), th,
+                   np.zeros(2 * len(th)), np.zeros((max(int(lead), 1), 5)), np.zeros(W_ADAPT + 2 * len(th) + 64),
+                   np.zeros((N_SMAT, 3, 3)), np.zeros((2, 7, 3)))
 
-    def copy(self) -> "KernelState":
-        return KernelState(*(a.copy() for a in (self.fs, self.acc, self.ring, self.theta, self.opt, self.featq)))
+    def arrays(self) -> tuple:
+        return (self.fs, self.P, self.acc, self.ring, self.theta, self.opt, self.featq, self.work, self.smat,
+                self.sig)
 
 
 @njit(cache=True)
-def _initialise(fs, acc, ring, featq, mats, z, complete, out):
+def _initialise(fs, P, acc, ring, featq, mats, z, complete, out):
     window_reset(ring, acc)
     fs[F_FCOUNT] = 0.0
     fs[F_FHEAD] = 0.0
@@ -133,7 +148,7 @@ def _initialise(fs, acc, ring, featq, mats, z, complete, out):
             out[O_R + i] = 0.0
             out[O_X + i] = z[i]
             for j in range(3):
-                fs[F_P + 3 * i + j] = mats[M_P0, i, j]
+                P[i, j] = mats[M_P0, i, j]
             out[O_S + i] = mats[M_P0, i, i] + mats[M_R, i, i]
         out[O_NIS] = 0.0
         fs[F_INIT] = 1.0
@@ -142,7 +157,8 @@ def _initialise(fs, acc, ring, featq, mats, z, complete, out):
 
 
 @njit(cache=True)
-def _predict(x, P, cmd, cfg, mats, theta):
+def _predict(x, P, cmd, cfg, mats, theta, w, smat, sig):
+    """One prediction with commands ``cmd``; ``w`` (>= 10 floats), ``smat`` (>= 4), ``sig`` (2, 7, 3) scratch."""
     dt = cfg[C_DT]
     if cfg[C_METHOD] == UKF_MLP:
         pedal = (cmd[0] - cmd[1] + 1.0) * 0.5
@@ -151,23 +167,24 @@ def _predict(x, P, cmd, cfg, mats, theta):
         norm = cfg[C_NORM:C_NORM + 22]
         yaw = cfg[C_YAW:C_YAW + 3]
         lead = cfg[C_LEAD]
-        sig = np.empty((7, 3))
-        sig_f = np.empty((7, 3))
-        feats = np.empty(5)
-        zs = np.empty(5)
-        sigma_points(x, P, cfg[C_LAM], sig)
+        sig0 = sig[0]
+        sig_f = sig[1]
+        feats = w[0:5]
+        zs = w[5:10]
+        sigma_points(x, P, cfg[C_LAM], sig0, smat[0], smat[1], smat[2])
         for k in range(7):
-            learned_transition(sig[k], pedal, steer, theta, hidden, norm, yaw, dt, lead, feats, zs, sig_f[k])
+            learned_transition(sig0[k], pedal, steer, theta, hidden, norm, yaw, dt, lead, feats, zs, sig_f[k])
         unscented_transform(sig_f, cfg[C_WM:C_WM + 7], cfg[C_WC:C_WC + 7], mats[M_Q], x, P)
     else:
-        F = np.empty((3, 3))
-        g = np.empty(3)
+        F = smat[0]
+        g = w[0:3]
         physics_matrices(dt, cmd[0], cmd[1], cfg[C_PHYS:C_PHYS + 3], F, g)
-        kf_predict(x, P, F, g, mats[M_Q])
+        kf_predict(x, P, F, g, mats[M_Q], smat[1:], w[3:])
 
 
 @njit(cache=True)
-def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, steer, speed, yaw_rate, accel):
+def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t, throttle, brake, steer, speed,
+         yaw_rate, accel):
     """One monitor step (module docstring); writes the verdict into ``out``."""
     for i in range(OUT_SIZE):
         out[i] = 0.0
@@ -181,24 +198,27 @@ def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, s
     out[O_ALARM] = fs[F_ALARM]
     fs[F_STEPS] += 1.0
 
-    z = np.empty(3)
+    z = work[0:3]
+    mask = work[3:6]
+    new_cmd = work[6:9]
+    y = work[9:12]
+    r = work[12:15]
+    dscr = work[15:18]
+    S = smat[N_SMAT - 1]
     z[0] = speed
     z[1] = yaw_rate
     z[2] = accel
-    mask = np.empty(3, dtype=np.bool_)
     n_avail = 0
     for i in range(3):
-        mask[i] = np.isfinite(z[i])
-        if mask[i]:
+        mask[i] = 1.0 if np.isfinite(z[i]) else 0.0
+        if mask[i] != 0.0:
             n_avail += 1
     cmd_ok = np.isfinite(throttle) and np.isfinite(brake) and np.isfinite(steer)
     if n_avail < 3 or not cmd_ok:
         out[O_MISSING] = 1.0
 
     x = fs[F_X:F_X + 3]
-    P = fs[F_P:F_P + 9].reshape((3, 3))
     cmd = fs[F_CMD:F_CMD + 3]
-    new_cmd = np.empty(3)
     if cmd_ok:
         new_cmd[0] = min(max(throttle, 0.0), 1.0)
         new_cmd[1] = min(max(brake, 0.0), 1.0)
@@ -209,7 +229,7 @@ def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, s
 
     gap = t - fs[F_T]
     if fs[F_INIT] == 0.0 or not gap > 0.0 or gap > cfg[C_MAXGAP]:
-        _initialise(fs, acc, ring, featq, mats, z, n_avail == 3, out)
+        _initialise(fs, P, acc, ring, featq, mats, z, n_avail == 3, out)
         fs[F_T] = t
         for i in range(3):
             cmd[i] = new_cmd[i]
@@ -224,20 +244,19 @@ def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, s
     if nsteps > 1:
         fs[F_FCOUNT] = 0.0
     for _ in range(nsteps):
-        _predict(x, P, cmd, cfg, mats, theta)
+        _predict(x, P, cmd, cfg, mats, theta, work[W_PRED:W_ADAPT], smat[S_PRED:], sig)
 
     if n_avail > 0:
-        y = np.empty(3)
-        S = np.empty((3, 3))
-        if cfg[C_METHOD] == UKF_MLP:
-            nis = ukf_update(x, P, z, mask, mats[M_R], cfg[C_LAM], cfg[C_WM:C_WM + 7], cfg[C_WC:C_WC + 7], y, S)
-        else:
-            nis = kf_update(x, P, z, mask, mats[M_R], y, S)
-        r = np.zeros(3)
+        wu = work[W_UPD:W_PRED]
+        mu = smat[S_UPD:S_PRED]
+        # UKF: the identity measurement makes the unscented update exact in closed form
+        # (vids.estimate.ukf.identity_update; P - K S K^T as filterpy's UKF); KF: Joseph form
+        nis = identity_update(x, P, z, mask, mats[M_R], y, S, mu, wu, cfg[C_METHOD] != UKF_MLP)
         rnorm2 = 0.0
         for i in range(3):
+            r[i] = 0.0
             out[O_R + i] = y[i]
-            if mask[i]:
+            if mask[i] != 0.0:
                 r[i] = y[i]
                 rnorm2 += y[i] * y[i]
                 out[O_S + i] = S[i, i]
@@ -252,13 +271,15 @@ def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, s
         out[O_S2] = s2
         out[O_ALARM] = alarm
         lead = int(cfg[C_LEAD])
-        if (cfg[C_METHOD] == UKF_MLP and cfg[C_ADAPT] != 0.0 and mask[2] and fs[F_FCOUNT] >= lead):
+        if cfg[C_METHOD] == UKF_MLP and cfg[C_ADAPT] != 0.0 and mask[2] != 0.0 and fs[F_FCOUNT] >= lead:
             past = featq[int(fs[F_FHEAD]) % lead]
             m = theta.shape[0]
-            fs[F_ADAM] += 1.0
-            out[O_LR] = adapt_step(theta, opt[:m], opt[m:], fs[F_ADAM], past, z[2], int(cfg[C_HIDDEN]),
+            fs[F_BETA_T] *= cfg[C_B1]  # running beta1^t, beta2^t of Adam's bias correction
+            fs[F_BETA_T + 1] *= cfg[C_B2]
+            out[O_LR] = adapt_step(theta, opt[:m], opt[m:], fs[F_BETA_T], fs[F_BETA_T + 1], past, z[2],
+                                   int(cfg[C_HIDDEN]),
                                    cfg[C_NORM:C_NORM + 22], np.sqrt(rnorm2), cfg[C_LR], cfg[C_SRATE],
-                                   cfg[C_GCLIP], cfg[C_B1], cfg[C_B2], cfg[C_EPS])
+                                   cfg[C_GCLIP], cfg[C_B1], cfg[C_B2], cfg[C_EPS], work[W_ADAPT:])
 
     # safety: bounded, finite state and a well-conditioned covariance
     finite = True
@@ -266,7 +287,7 @@ def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, s
         if not np.isfinite(x[i]):
             finite = False
     if finite:
-        condition_covariance(P, cfg[C_PFLOOR], cfg[C_PCEIL])
+        condition_covariance(P, cfg[C_PFLOOR], cfg[C_PCEIL], dscr)
         for i in range(3):
             lim = cfg[C_LIMIT + i]
             if x[i] > lim:
@@ -274,7 +295,7 @@ def step(fs, acc, ring, theta, opt, featq, cfg, mats, out, t, throttle, brake, s
             elif x[i] < -lim:
                 x[i] = -lim
     else:
-        _initialise(fs, acc, ring, featq, mats, z, n_avail == 3, out)
+        _initialise(fs, P, acc, ring, featq, mats, z, n_avail == 3, out)
     for i in range(3):
         if fs[F_INIT] != 0.0:
             out[O_X + i] = x[i]
@@ -302,8 +323,9 @@ def _push_features(fs, featq, cmd, z, complete):
 
 
 @njit(cache=True)
-def run(fs, acc, ring, theta, opt, featq, cfg, mats, samples, out):
+def run(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, samples, out):
     """:func:`step` over every row of ``samples`` (columns :data:`SAMPLE_COLUMNS`) into ``out``."""
     for k in range(samples.shape[0]):
         s = samples[k]
-        step(fs, acc, ring, theta, opt, featq, cfg, mats, out[k], s[0], s[1], s[2], s[3], s[4], s[5], s[6])
+        step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out[k], s[0], s[1], s[2], s[3], s[4],
+             s[5], s[6])

@@ -195,7 +195,7 @@ def run_trace(state: K.KernelState, cfg: np.ndarray, mats: np.ndarray, trace: pd
     """Run the kernel over a trace from ``state`` (mutated); returns the ``(n, OUT_SIZE)`` outputs."""
     samples = trace_samples(trace)
     out = np.empty((len(samples), K.OUT_SIZE))
-    K.run(state.fs, state.acc, state.ring, state.theta, state.opt, state.featq, cfg, mats, samples, out)
+    K.run(*state.arrays(), cfg, mats, samples, out)
     return out
 
 

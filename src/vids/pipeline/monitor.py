@@ -82,7 +82,7 @@ class Monitor:
         self._state = model.new_state()
         self._out = np.zeros(K.OUT_SIZE)
         s = self._state
-        self._args = (s.fs, s.acc, s.ring, s.theta, s.opt, s.featq, self._cfg, self._mats, self._out)
+        self._args = (*s.arrays(), self._cfg, self._mats, self._out)
 
     @property
     def threshold(self) -> float:
@@ -101,7 +101,7 @@ class Monitor:
     def reset(self) -> None:
         """Forget everything seen (weights back to the model's)."""
         fresh = self.model.new_state()
-        for name in ("fs", "acc", "ring", "theta", "opt", "featq"):
+        for name in ("fs", "P", "acc", "ring", "theta", "opt", "featq"):
             getattr(self._state, name)[...] = getattr(fresh, name)
 
     def step(self, sample: Mapping[str, float]) -> Verdict:

@@ -213,14 +213,15 @@ def _closed_loop(t, setup: DriveSetup, vehicle, pk, blocked):
         seen.append((row[plant.S_VX], row[plant.S_AX], row[plant.S_DIST], row[plant.S_EY], row[plant.S_EPSI]))
         lo = seen[max(0, k - d_long)]
         la = seen[max(0, k - d_lat)]
-        st, cmd = driver_step(st, times[k], Perception(lo[0], lo[1], lo[2]), LateralPerception(la[0], la[2], la[3], la[4]),
+        st, cmd = driver_step(st, times[k], Perception(lo[0], lo[1], lo[2]),
+                              LateralPerception(la[0], la[2], la[3], la[4]),
                               noise[k], ctx)
         commands[k] = cmd
         b = block[k]
         a = (0.0 if b[0] else cmd[0], 0.0 if b[1] else cmd[1], 0.0 if b[2] else cmd[2])
         applied[k] = a
         if k == 0:
-            x = initial_state(speed0, vehicle, a)
+            x = initial_state(speed0, vehicle, a, route)
             states[0] = x
         if k == n - 1:
             break

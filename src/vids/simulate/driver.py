@@ -73,8 +73,8 @@ class DriverProfile:
         """A random driver: each habit drawn around the defaults."""
         u = rng.uniform
         return cls(
-            reaction_s=u(0.18, 0.35), steer_reaction_s=u(0.1, 0.2), speed_factor=u(0.93, 1.07),
-            speed_wander=u(0.015, 0.04), wander_s=u(15.0, 40.0), accel_max=u(1.0, 2.0),
+            reaction_s=u(0.18, 0.35), steer_reaction_s=u(0.1, 0.2), speed_factor=u(0.92, 1.05),
+            speed_wander=u(0.01, 0.03), wander_s=u(15.0, 40.0), accel_max=u(1.0, 2.0),
             decel_plan=u(1.3, 2.3), decel_stop=u(1.6, 2.6), decel_max=u(3.5, 5.0), lat_accel=u(1.8, 3.2),
             tracking_s=u(1.8, 3.5), coast_band=u(0.35, 0.9), trim_gain=u(0.04, 0.12),
             foot_switch_s=u(0.2, 0.45), throttle_rate=u(0.8, 1.6), brake_rate=u(1.8, 3.5),
@@ -223,7 +223,7 @@ def driver_step(st: DriverState, t: float, see: Perception, look: LateralPercept
     a_des = min(a_ff + (v_target - v) / p.tracking_s, a_early)
     a_des = min(a_des, p.accel_max / (1.0 + v / 20.0), a_stop if a_stop < 0 else math.inf)
     a_des = max(a_des, -1.5 * p.decel_max if a_stop < 0 else -p.decel_max)
-    # the driver's feel for the car: acceleration at full and closed throttle, resistance, brakes
+    # the driver's feel for the car (engine acceleration by throttle, resistance, brakes) turns it into pedals
     i = min(int(v), len(ctx.resistance) - 1)
     feel = ctx.engine_accel[i]
     a_coast = feel[0] - ctx.resistance[i]

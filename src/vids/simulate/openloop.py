@@ -46,14 +46,30 @@ def initial_gear(speed: float, vehicle: VehicleParams) -> int:
     return len(vehicle.gear_ratios)
 
 
-def initial_state(speed: float, vehicle: VehicleParams, command=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Plant state driving straight at ``speed`` with the actuators settled on ``command``."""
+def initial_state(speed: float, vehicle: VehicleParams, command=(0.0, 0.0, 0.0),
+                  route: Route | None = None) -> np.ndarray:
+    """Plant state driving straight at ``speed`` with the actuators settled on ``command``.
+
+    With a ``route``, the grade under the car and the acceleration at ``t = 0`` are
+    filled in too (from the plant's own force balance), so the first sample's
+    accelerometer reading is right.
+
+    >>> x = initial_state(25.0, VehicleParams(), route=straight_route(100.0))
+    >>> int(x[plant.S_GEAR]), bool(x[plant.S_AX] < 0)   # coasting in 5th on a level road
+    (5, True)
+    """
     x = np.zeros(plant.N_STATE)
     x[plant.S_VX] = speed
     x[plant.S_GEAR] = initial_gear(speed, vehicle)
     x[plant.S_SINCE] = 10.0
     x[plant.S_THR], x[plant.S_BRK] = command[0], command[1]
     x[plant.S_DELTA] = command[2] * vehicle.max_steer_angle
+    if route is not None:
+        pk = pack_vehicle(vehicle)
+        probe = x.copy()
+        plant.substep(probe, command[0], command[1], command[2], 1e-6, False, pk.scalars, pk.gears, pk.torque,
+                      route.packed(), route.ds)
+        x[plant.S_AX], x[plant.S_GRADE] = probe[plant.S_AX], probe[plant.S_GRADE]
     return x
 
 
@@ -111,7 +127,7 @@ def run_plant(applied, rate_hz: float = 20.0, vehicle: VehicleParams | None = No
     pk = pack_vehicle(vehicle)
     n_sub, dt = substeps(rate_hz)
     delay = int(round(vehicle.input_delay / dt))
-    x0 = initial_state(speed, vehicle, applied[0])
+    x0 = initial_state(speed, vehicle, applied[0], route)
     states = plant.run_open_loop(x0, applied, neutral, n_sub, dt, delay, pk.scalars, pk.gears, pk.torque,
                                  route.packed(), route.ds)
     out = pd.DataFrame({"t": sample_times(n, rate_hz)})

@@ -61,8 +61,8 @@ class VehicleParams:
     # engine (torque curve at full and closed throttle)
     torque_rpm: tuple[float, ...] = (800, 1000, 1500, 2000, 2500, 4000, 4500, 5000, 5500, 6000, 6500, 7000)
     torque_max: tuple[float, ...] = (120, 140, 185, 225, 240, 240, 235, 225, 210, 190, 160, 0)
-    drag_torque_base: float = 9.0  #: closed-throttle friction and pumping torque at 0 rpm, N m
-    drag_torque_per_rpm: float = 0.0055  #: ... growing with engine speed, N m / rpm
+    drag_torque_base: float = 12.0  #: closed-throttle friction and pumping torque at 0 rpm, N m
+    drag_torque_per_rpm: float = 0.009  #: ... growing with engine speed, N m / rpm
     engine_inertia: float = 0.18
     lock_rpm: float = 1100.0  #: converter coupling point: below it the converter slips
     stall_rpm: float = 2400.0  #: engine speed at full throttle and standstill

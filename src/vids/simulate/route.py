@@ -188,7 +188,9 @@ def _lane_offsets(road: RoadType, limit: np.ndarray, rng: np.random.Generator, d
             break
         new = lane + (1 if lane == 0 else -1 if lane == road.lanes - 1 else rng.choice([-1, 1]))
         span = max(2, int(limit[pos] * rng.uniform(4.0, 7.0) / ds))
-        end = min(n, pos + span)
+        end = pos + span
+        if end >= n:  # no lane change across the segment's end
+            break
         shape = 0.5 - 0.5 * np.cos(np.pi * np.arange(end - pos) / span)
         offset[pos:end] = LANE_WIDTH * (lane + (new - lane) * shape)
         offset[end:] = LANE_WIDTH * new

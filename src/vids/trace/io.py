@@ -132,7 +132,7 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike) -> None:
     """Write any table as CSV or Parquet (by extension), atomically."""
     kind = _kind(Path(path))
     if kind == "csv":
-        atomic_write(path, lambda p: df.to_csv(p, index=False, float_format="%.9g"))
+        atomic_write(path, lambda p: df.to_csv(p, index=False)  # shortest round-trip repr: t stays exact)
     else:
         atomic_write(path, lambda p: df.to_parquet(p, index=False))
 
