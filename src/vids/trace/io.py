@@ -132,7 +132,8 @@ def write_table(df: pd.DataFrame, path: str | os.PathLike) -> None:
     """Write any table as CSV or Parquet (by extension), atomically."""
     kind = _kind(Path(path))
     if kind == "csv":
-        atomic_write(path, lambda p: df.to_csv(p, index=False)  # shortest round-trip repr: t stays exact)
+        # no float_format: pandas writes the shortest repr that round-trips, so t stays exact
+        atomic_write(path, lambda p: df.to_csv(p, index=False))
     else:
         atomic_write(path, lambda p: df.to_parquet(p, index=False))
 
