@@ -143,7 +143,7 @@ def test_mapping_checked_against_the_dbc(table, match):
 def test_unit_defaults_to_the_dbc_and_converts():
     db = load_dbc(DB_NAME)
     plan = compile_plan(parse_mapping({"speed": {"message": "SPEED", "signal": "SPEED"}}), db)
-    frame = can.Message(arbitration_id=0xB4, data=bytes.fromhex("000000001D0B7A5E"))
+    frame = can.Message(arbitration_id=0xB4, data=bytes.fromhex("000000001D0B7A5E"), is_extended_id=False)
     result = decode_frame(plan, frame)
     assert result.kind == "decoded"
     (index, value, clipped), = result.updates
@@ -172,6 +172,9 @@ def test_every_frame_lands_in_exactly_one_kind():
     for kind, frame in frames.items():
         assert decode_frame(plan, frame).kind == kind
         decoder.decode(frame)
+    # a 29-bit identifier with the number of an 11-bit message is another message
+    extended = can.Message(arbitration_id=0x2C1, data=bytes.fromhex(good_gas), channel="can0", is_extended_id=True)
+    assert decode_frame(plan, extended).kind == "unknown_id"
     assert set(decoder.counts.kinds) == set(KINDS)
     assert decoder.counts.total == len(frames) == len(KINDS)
     assert decoder.counts.failed_by_message == {"GAS_PEDAL": 2}

@@ -5,7 +5,6 @@ from __future__ import annotations
 import gzip
 import json
 import math
-import sys
 
 import can
 import numpy as np
@@ -54,7 +53,7 @@ def test_rav4_ingest_counts_every_frame(rav4):
     assert sum(report.kinds.values()) == RAV4_FRAMES and set(report.kinds) == set(KINDS)
     assert report.kinds["other_channel"] == RAV4_FRAMES - RAV4_CAN0_FRAMES
     assert report.undecodable == 0 and report.checksum_failed == 0
-    assert report.kinds["unknown_id"] > 0  # 58 IDs on can0 that the DBC does not know
+    assert report.kinds["unknown_id"] == 16_060 and len(report.unknown_ids) == 59  # IDs the DBC does not know
     assert report.decoded_by_message == {"KINEMATICS": 4974, "STEER_ANGLE_SENSOR": 4974, "WHEEL_SPEEDS": 4974,
                                          "BRAKE_MODULE": 2487, "GAS_PEDAL": 1890}
     assert report.missing_columns == () and report.out_of_order == 0
@@ -123,9 +122,12 @@ def test_damaged_frames_are_counted_not_fatal(can0_head):
     gas = [i for i, m in enumerate(frames) if m.arbitration_id == 0x2C1]
     bad = bytearray(frames[gas[3]].data)
     bad[-1] ^= 0xFF
-    frames[gas[3]] = can.Message(timestamp=frames[gas[3]].timestamp, arbitration_id=0x2C1, data=bad, channel="can0")
-    frames[gas[5]] = can.Message(timestamp=frames[gas[5]].timestamp, arbitration_id=0x2C1, data=b"\x00", channel="can0")
-    frames.insert(10, can.Message(timestamp=frames[10].timestamp, arbitration_id=0x7AB, data=b"\x01", channel="can0"))
+    frames[gas[3]] = can.Message(timestamp=frames[gas[3]].timestamp, arbitration_id=0x2C1, data=bad,
+                                 channel="can0", is_extended_id=False)
+    frames[gas[5]] = can.Message(timestamp=frames[gas[5]].timestamp, arbitration_id=0x2C1, data=b"\x00",
+                                 channel="can0", is_extended_id=False)
+    frames.insert(10, can.Message(timestamp=frames[10].timestamp, arbitration_id=0x7AB, data=b"\x01",
+                                  channel="can0", is_extended_id=False))
     report = ingest_frames(frames, resolve_setup(RAV4_CAR), channel=None).report
     assert report.checksum_failed == 1 and report.undecodable == 1
     assert report.failed_by_message == {"GAS_PEDAL": 2}

@@ -19,13 +19,14 @@ from vids.can.cars import CARS, CarSpec, find_car
 from vids.can.dbc import CHECKSUMS, load_dbc, resolve_includes
 from vids.can.decode import FrameDecoder, compile_plan, decode_frame
 from vids.can.ingest import IngestReport, IngestResult, ingest, ingest_frames, resolve_setup
+from vids.can.live import LiveDecoder, monitor_bus, run_bus
 from vids.can.logs import read_frames
 from vids.can.mapping import ColumnSource, Mapping, format_mapping, load_mapping, parse_mapping
 from vids.can.resample import GridSample, HoldParams, ZeroOrderHold, hold_flush, hold_step
 
 __all__ = [
     "CARS", "CHECKSUMS", "CarSpec", "ColumnSource", "FrameDecoder", "GridSample", "HoldParams",
-    "IngestReport", "IngestResult", "Mapping", "ZeroOrderHold", "compile_plan", "decode_frame",
+    "IngestReport", "IngestResult", "LiveDecoder", "Mapping", "ZeroOrderHold", "compile_plan", "decode_frame",
     "find_car", "format_mapping", "hold_flush", "hold_step", "ingest", "ingest_frames", "load_dbc", "load_mapping",
-    "parse_mapping", "read_frames", "resolve_includes", "resolve_setup",
+    "monitor_bus", "parse_mapping", "read_frames", "resolve_includes", "resolve_setup", "run_bus",
 ]

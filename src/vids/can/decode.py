@@ -20,7 +20,8 @@ Examples
 >>> from vids.can.dbc import load_dbc
 >>> car = find_car("toyota-rav4-2017")
 >>> plan = compile_plan(car.mapping, load_dbc(car.dbc))
->>> msg = can.Message(arbitration_id=0x24, data=bytes.fromhex("01FE01D541F980BB"), channel="can0")
+>>> msg = can.Message(arbitration_id=0x24, data=bytes.fromhex("01FE01D541F980BB"),
+...                   is_extended_id=False, channel="can0")
 >>> result = decode_frame(plan, msg)
 >>> result.kind, [(plan.columns[i], round(v, 4)) for i, v, _ in result.updates]
 ('decoded', [('yaw_rate', -0.0098), ('accel', 1.5426)])
@@ -189,6 +190,8 @@ def decode_frame(plan: DecodePlan, msg) -> FrameResult:
     mp = plan.messages.get(fid)
     if mp is None:
         return FrameResult("unmapped" if fid in plan.known_ids else "unknown_id")
+    if bool(msg.is_extended_id) != bool(mp.message.is_extended_frame):
+        return FrameResult("unknown_id")  # same number, other identifier format: another message
     data = bytes(msg.data)
     try:
         decoded = mp.message.decode(data, decode_choices=False)

@@ -11,10 +11,15 @@ columns that the log carries; a mapped column the log lacks is reported and fill
 
 Examples
 --------
+>>> import itertools
 >>> from vids.can.rav4 import RAV4_LOG, RAV4_CAR
 >>> result = ingest(RAV4_LOG, car=RAV4_CAR)                 # doctest: +SKIP
 >>> result.report.frames, len(result.trace)                 # doctest: +SKIP
-(135468, 1199)
+(135468, 1200)
+>>> head = itertools.islice(read_frames(RAV4_LOG), 5000)   # the first 2.2 s
+>>> result = ingest_frames(head, resolve_setup(RAV4_CAR))
+>>> len(result.trace), result.report.kinds["decoded"], result.report.undecodable
+(44, 713, 0)
 """
 
 from __future__ import annotations

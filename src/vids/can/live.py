@@ -15,12 +15,12 @@ channel="can0")`` on Linux, ``interface="virtual"`` for tests.
 
 Examples
 --------
->>> import can
+>>> import itertools
 >>> from vids.can.rav4 import RAV4_LOG, RAV4_CAR
 >>> live = LiveDecoder.for_car(RAV4_CAR)
 >>> samples = []
->>> for msg in read_frames(RAV4_LOG):
-...     if msg.channel == "can0" and msg.timestamp < 46409.0:
+>>> for msg in itertools.takewhile(lambda m: m.timestamp < 46409.0, read_frames(RAV4_LOG)):
+...     if msg.channel == "can0":
 ...         samples.extend(live.feed(msg))
 >>> samples.extend(live.flush())
 >>> len(samples), samples[0]["t"], round(samples[0]["speed"], 3)

@@ -93,6 +93,49 @@ def learned_transition(x, pedal, steer, theta, hidden, norm, yaw, dt, lead, feat
 
 
 @njit(cache=True)
+def _clamp_norm(f, norm, i):
+    lo = norm[10 + i]
+    hi = norm[15 + i]
+    if f < lo:
+        f = lo
+    elif f > hi:
+        f = hi
+    return (f - norm[i]) / norm[5 + i]
+
+
+@njit(cache=True)
+def learned_transition_points(sig, sig_f, pedal, steer, theta, hidden, norm, yaw, dt, lead, base):
+    """:func:`learned_transition` of every row of ``sig`` into ``sig_f`` at once.
+
+    The commands are shared by all points, so their share of the first layer
+    (``base``, scratch of length ``hidden``) is computed once; the hidden loop runs
+    over all points together (branch-free ReLU).  Same arithmetic as the
+    per-point function up to summation order."""
+    npts = sig.shape[0]
+    o1 = 5 * hidden
+    o2 = o1 + hidden
+    zp = _clamp_norm(pedal, norm, 0)
+    zs = _clamp_norm(steer, norm, 1)
+    for j in range(hidden):
+        base[j] = theta[o1 + j] + theta[j * 5] * zp + theta[j * 5 + 1] * zs
+    for k in range(npts):
+        v = sig[k, 0]
+        r = sig[k, 1]
+        a = sig[k, 2]
+        z2 = _clamp_norm(v, norm, 2)
+        z3 = _clamp_norm(r, norm, 3)
+        z4 = _clamp_norm(a, norm, 4)
+        out = theta[o2 + hidden]
+        for j in range(hidden):
+            h = base[j] + theta[j * 5 + 2] * z2 + theta[j * 5 + 3] * z3 + theta[j * 5 + 4] * z4
+            out += theta[o2 + j] * max(h, 0.0)
+        a_lead = out * norm[21] + norm[20]
+        sig_f[k, 0] = v + dt * a
+        sig_f[k, 1] = yaw_transition(r, v, steer, yaw[0], yaw[1], yaw[2])
+        sig_f[k, 2] = a + (a_lead - a) / lead
+
+
+@njit(cache=True)
 def physics_matrices(dt, throttle, brake, kf, F, g):
     """``F`` and input term ``g`` of the baseline; ``kf`` = throttle gain, brake gain, r_travel/M."""
     for i in range(3):

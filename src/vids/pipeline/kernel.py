@@ -45,7 +45,7 @@ from vids.estimate.linalg import condition_covariance
 from vids.estimate.sigma import sigma_points, unscented_transform
 from vids.estimate.ukf import N_MATS, N_VEC, identity_update
 from vids.model.adapt import adapt_step
-from vids.model.transition import learned_transition, physics_matrices
+from vids.model.transition import learned_transition_points, physics_matrices
 
 
 def _layout(fields):
@@ -90,9 +90,10 @@ O_ALARM, O_S1, O_S2, O_R, O_NIS = OUT["alarm"], OUT["s1"], OUT["s2"], OUT["r"], 
 O_MISSING, O_RESET, O_BRIDGED, O_LR, O_X, O_S = (OUT["missing"], OUT["reset"], OUT["bridged"], OUT["lr"],
                                                  OUT["x"], OUT["S"])
 
-#: scratch: ``work`` floats (step locals, update vectors, predict, adaptation); ``smat`` 3 x 3
-#: matrices (update, then predict); ``sig`` two sets of 7 sigma points
-W_STEP, W_UPD, W_PRED, W_ADAPT = 0, 32, 32 + N_VEC, 48 + N_VEC + 32
+#: scratch: ``work`` floats (step locals; update vectors; then one region that prediction and
+#: adaptation use in turn); ``smat`` 3 x 3 matrices (update, then predict); ``sig`` two sets of
+#: 7 sigma points
+W_STEP, W_UPD, W_SHARED = 0, 32, 32 + N_VEC
 S_UPD, S_PRED, N_SMAT = 0, N_MATS, N_MATS + 5
 
 #: sample columns as :func:`run` takes them
@@ -122,7 +123,7 @@ class KernelState:
         fs = np.zeros(FS_SIZE)
         fs[F_BETA_T:F_BETA_T + 2] = 1.0  # beta^0
         return cls(fs, np.zeros((3, 3)), np.zeros(ACC_SIZE), np.zeros((int(window), 3)), th,
-                   np.zeros(2 * len(th)), np.zeros((max(int(lead), 1), 5)), np.zeros(W_ADAPT + 2 * len(th) + 64),
+                   np.zeros(2 * len(th)), np.zeros((max(int(lead), 1), 5)), np.zeros(W_SHARED + 2 * len(th) + 64),
                    np.zeros((N_SMAT, 3, 3)), np.zeros((2, 7, 3)))
 
     def arrays(self) -> tuple:
@@ -158,7 +159,7 @@ def _initialise(fs, P, acc, ring, featq, mats, z, complete, out):
 
 @njit(cache=True)
 def _predict(x, P, cmd, cfg, mats, theta, w, smat, sig):
-    """One prediction with commands ``cmd``; ``w`` (>= 10 floats), ``smat`` (>= 4), ``sig`` (2, 7, 3) scratch."""
+    """One prediction with commands ``cmd``; ``w`` (>= hidden floats), ``smat`` (>= 4), ``sig`` (2, 7, 3) scratch."""
     dt = cfg[C_DT]
     if cfg[C_METHOD] == UKF_MLP:
         pedal = (cmd[0] - cmd[1] + 1.0) * 0.5
@@ -169,11 +170,8 @@ def _predict(x, P, cmd, cfg, mats, theta, w, smat, sig):
         lead = cfg[C_LEAD]
         sig0 = sig[0]
         sig_f = sig[1]
-        feats = w[0:5]
-        zs = w[5:10]
         sigma_points(x, P, cfg[C_LAM], sig0, smat[0], smat[1], smat[2])
-        for k in range(7):
-            learned_transition(sig0[k], pedal, steer, theta, hidden, norm, yaw, dt, lead, feats, zs, sig_f[k])
+        learned_transition_points(sig0, sig_f, pedal, steer, theta, hidden, norm, yaw, dt, lead, w[:hidden])
         unscented_transform(sig_f, cfg[C_WM:C_WM + 7], cfg[C_WC:C_WC + 7], mats[M_Q], x, P)
     else:
         F = smat[0]
@@ -244,10 +242,10 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
     if nsteps > 1:
         fs[F_FCOUNT] = 0.0
     for _ in range(nsteps):
-        _predict(x, P, cmd, cfg, mats, theta, work[W_PRED:W_ADAPT], smat[S_PRED:], sig)
+        _predict(x, P, cmd, cfg, mats, theta, work[W_SHARED:], smat[S_PRED:], sig)
 
     if n_avail > 0:
-        wu = work[W_UPD:W_PRED]
+        wu = work[W_UPD:W_SHARED]
         mu = smat[S_UPD:S_PRED]
         # UKF: the identity measurement makes the unscented update exact in closed form
         # (vids.estimate.ukf.identity_update; P - K S K^T as filterpy's UKF); KF: Joseph form
@@ -279,7 +277,7 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
             out[O_LR] = adapt_step(theta, opt[:m], opt[m:], fs[F_BETA_T], fs[F_BETA_T + 1], past, z[2],
                                    int(cfg[C_HIDDEN]),
                                    cfg[C_NORM:C_NORM + 22], np.sqrt(rnorm2), cfg[C_LR], cfg[C_SRATE],
-                                   cfg[C_GCLIP], cfg[C_B1], cfg[C_B2], cfg[C_EPS], work[W_ADAPT:])
+                                   cfg[C_GCLIP], cfg[C_B1], cfg[C_B2], cfg[C_EPS], work[W_SHARED:])
 
     # safety: bounded, finite state and a well-conditioned covariance
     finite = True
