@@ -19,7 +19,16 @@ import time
 import numpy as np
 import pandas as pd
 
-from _data import drives
+
+SCENARIOS = ("urban", "suburban", "highway", "mixed")
+
+
+def drives(total_s: float, seed: int = 0):
+    """Attack-free simulated drives totalling ``total_s`` seconds at 20 Hz (four scenarios)."""
+    from vids.simulate import simulate
+
+    each = total_s / len(SCENARIOS)
+    return [simulate(s, duration=each, seed=seed + i) for i, s in enumerate(SCENARIOS)]
 
 
 def _reference(model, rows, n):
@@ -92,8 +101,8 @@ def main() -> None:
         for r in rows:
             step(r)
         us = (time.perf_counter() - t0) / len(rows) * 1e6
-        adapt = "with" if method == "ukf-mlp" else "no MLP,"
-        print(f"monitor.step {method:10s} ({adapt} adaptation), Python loop over {len(rows)} dict samples: {us:.2f} us/sample")
+        adapt = "with adaptation" if method == "ukf-mlp" else "no MLP to adapt"
+        print(f"monitor.step {method:10s} ({adapt}), Python loop over {len(rows)} dict samples: {us:.2f} us/sample")
     for method in ("ukf-mlp", "kf-physics"):
         t0 = time.perf_counter()
         v = model.detect(long, method=method)

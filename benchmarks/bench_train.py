@@ -15,7 +15,16 @@ import time
 
 import numpy as np
 
-from _data import drives
+
+SCENARIOS = ("urban", "suburban", "highway", "mixed")
+
+
+def drives(total_s: float, seed: int = 0):
+    """Attack-free simulated drives totalling ``total_s`` seconds at 20 Hz (four scenarios)."""
+    from vids.simulate import simulate
+
+    each = total_s / len(SCENARIOS)
+    return [simulate(s, duration=each, seed=seed + i) for i, s in enumerate(SCENARIOS)]
 
 
 def main() -> None:

@@ -97,3 +97,22 @@ def test_learned_transition_matches_numpy_formula():
     assert nxt[0] == pytest.approx(12.0 + 0.05 * 0.4)
     assert nxt[1] == pytest.approx(model.yaw.predict(0.05, 12.0, 0.1))
     assert nxt[2] == pytest.approx(a, abs=1e-12)
+
+
+def test_sigma_point_estimator_matches_filterpy():
+    """The general sigma-point update (re-drawn points through h) also equals filterpy 2.0.0."""
+    from vids.estimate import Belief, UnscentedEstimator
+
+    model = trained_model()
+    tr = drive(10.0, seed=9)
+    dyn = LearnedDynamics(model.theta, model.hidden, model.normaliser, model.yaw, model.lead)
+    fit = model.methods["ukf-mlp"]
+    est = UnscentedEstimator(dyn, fit.process_noise, fit.measurement_noise, model.sample_interval, model.points)
+    res_fp, _, post_fp = _run_filterpy_ukf(model, tr)
+    z = tr[["speed", "yaw_rate", "accel"]].to_numpy()
+    c = tr[["throttle", "brake", "steer"]].to_numpy()
+    belief = Belief(z[0].copy(), fit.initial_cov.copy())
+    for k in range(1, len(z)):
+        belief, inn = est.update(est.predict(belief, *c[k - 1]), z[k])
+        np.testing.assert_allclose(inn.residual, res_fp[k], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(belief.mean, post_fp[k], rtol=0, atol=1e-9)

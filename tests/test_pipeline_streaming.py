@@ -8,7 +8,6 @@ from hypothesis import given, settings, strategies as st
 
 from _plant import drive, trained_model
 from vids.errors import InputError
-from vids.pipeline import kernel as K
 
 ROWS = drive(60.0, seed=31).to_dict("records")
 

@@ -28,17 +28,18 @@ __all__ = [
 
 
 def __getattr__(name: str):  # lazy: keep `import vids` fast (numba compiles on demand)
-    # (the simulator is the subpackage vids.simulate: ``from vids.simulate import simulate``)
+    # (vids.simulate and vids.evaluate are subpackages: ``from vids.simulate import simulate``)
     lazy = {
         "train": ("vids.pipeline", "train"),
         "load_model": ("vids.pipeline", "load_model"),
         "Model": ("vids.pipeline", "Model"),
-        "evaluate": ("vids.evaluate", "evaluate"),
         "parse_attack": ("vids.attack", "parse_attack"),
     }
     if name in lazy:
         import importlib
 
         module, attr = lazy[name]
-        return getattr(importlib.import_module(module), attr)
+        value = getattr(importlib.import_module(module), attr)
+        globals()[name] = value  # later lookups skip __getattr__
+        return value
     raise AttributeError(f"module 'vids' has no attribute {name!r}")

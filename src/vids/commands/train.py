@@ -16,9 +16,11 @@ def register(subparsers, name: str) -> None:
     p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (e.g. model.vids)")
     p.add_argument("--seed", type=int, default=0, help="seed of the MLP's weights and minibatch order (default 0)")
     p.add_argument("--epochs", type=int, default=None, help="epoch cap (default 1000, early stopping on)")
-    p.add_argument("--window", type=int, default=None, help="detector window length in samples (default 10)")
+    p.add_argument("--window", type=int, default=None, help="detector window length in samples (default 4)")
     p.add_argument("--false-alarm-rate", type=float, default=None, metavar="R",
-                   help="target per-sample false-alarm rate of the calibration (default 0.002)")
+                   help="target per-sample false-alarm rate of the calibration (default 0.01)")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="t2 = gamma * t1 (default 0: variance test off; the paper used 0.04)")
     p.set_defaults(func=run)
 
 
@@ -26,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
     from vids.pipeline.training import train
 
     config = {k: v for k, v in (("epochs", args.epochs), ("window", args.window),
-                                ("false_alarm_rate", args.false_alarm_rate)) if v is not None}
+                                ("false_alarm_rate", args.false_alarm_rate), ("gamma", args.gamma))
+              if v is not None}
     model = train(args.traces, seed=args.seed, progress=True, **config)
     model.save(args.output)
     tr = model.training

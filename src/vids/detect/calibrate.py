@@ -13,6 +13,8 @@ Examples
 >>> s1 = np.arange(1000, dtype=float); s2 = np.full(1000, 1e9)
 >>> calibrate_threshold(s1, s2, gamma=0.04, false_alarm_rate=0.01)
 989.0
+>>> calibrate_threshold(s1, s2, gamma=0.0, false_alarm_rate=0.01)
+989.0
 >>> float(np.mean(np.abs(s1) > 989.0))
 0.01
 """
@@ -23,8 +25,9 @@ import numpy as np
 
 from vids.detect.cusum import GAMMA, alarm_margin
 
-#: default target per-sample false-alarm rate on held-out attack-free data
-FALSE_ALARM_RATE = 0.002
+#: default target per-sample false-alarm rate on held-out attack-free data (1 %: the per-sample
+#: F1 on the simulator's PWM attacks was best between 0.5 % and 2 %; see docs/performance.md)
+FALSE_ALARM_RATE = 0.01
 
 
 def calibrate_threshold(s1, s2, gamma: float = GAMMA, false_alarm_rate: float = FALSE_ALARM_RATE) -> float:

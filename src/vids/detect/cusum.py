@@ -18,6 +18,21 @@ residual", so its weight 1 is the acceleration's.  Our residual order is
 ``[speed, yaw_rate, accel]``, hence :data:`W_R1` ``= [0, 0.01, 1]`` and
 :data:`W_R2` ``= diag(0, 0.01, 1)``: acceleration 1, yaw rate 0.01, speed 0.
 
+**Default window and gamma (tuned on the embedded simulator).** ``N = 4``
+samples (0.2 s at 20 Hz): on 1 s PWM pulses the per-sample F1 falls as the
+window grows (the window sum lags the pulse by about ``N/2`` samples and smears
+it into the off phase), while the detection delay grows with ``N``; 3-5 samples
+was best, 4 keeps the median delay under 0.25 s.  :math:`\\gamma` carries units
+(:math:`t_2/t_1`, m/s^2 here) and the paper calls it a tuning parameter: its
+0.04 (:data:`PAPER_GAMMA`) fits its CARLA residuals.  On our simulator the
+variance test works *against* detection: a DoS-zeroed reading is noise-free, so
+the window variance drops exactly while the attack is on (median ``s2`` 0.010 on
+attacked vs 0.106 on other samples of an accel-DoS drive, window 8), and a blocked actuator gives a steady offset, not more
+variance.  With ``gamma = 0.04`` the accel-DoS per-sample F1 was 0.09, with
+``gamma = 0`` 0.46 (UKF-MLP; docs/performance.md).  The default is therefore
+``gamma = 0``: the alarm is :math:`|s_1| > t_1 \\wedge s_2 > 0` (a window that
+is not constant); ``gamma=0.04`` restores the paper's setting.
+
 **O(1) per step.** The kernel keeps the window in a ring buffer with running
 sums :math:`\\sum r` and :math:`\\sum r r^T`; then
 :math:`s_2 = \\sum_{jl} W_{jl} (\\sum r_j r_l - n \\bar r_j \\bar r_l)`.  Every time
@@ -34,7 +49,7 @@ Examples
 >>> res = np.array([[0, 0, 0.1], [0, 0, -0.1], [0, 0, 2.0], [0, 0, 2.0]])
 >>> s1, s2 = det.run(res)
 >>> s1.round(6).tolist(), s2.round(6).tolist()
-[[0.1, 0.0, 2.0, 3.9], [0.0, 0.02, 2.846667, 3.0]]
+([0.1, 0.0, 2.0, 3.9], [0.0, 0.02, 2.686667, 2.94])
 >>> alarms(s1, s2, threshold=1.0, gamma=0.04).tolist()
 [False, False, True, True]
 """
@@ -50,7 +65,10 @@ from numba import njit
 #: paper weights mapped onto [speed, yaw_rate, accel] (module docstring)
 W_R1 = (0.0, 0.01, 1.0)
 W_R2 = ((0.0, 0.0, 0.0), (0.0, 0.01, 0.0), (0.0, 0.0, 1.0))
-GAMMA = 0.04
+#: the paper's gamma (eq. 20); see "Default gamma" in the module docstring
+PAPER_GAMMA = 0.04
+GAMMA = 0.0
+WINDOW = 4
 ACC_SIZE = 16
 A_COUNT, A_HEAD, A_SUM, A_SUMSQ = 0, 1, 2, 5
 
@@ -149,10 +167,10 @@ class WindowCusum:
     w1, w2 : sequence
         :math:`W_{r1}` (3) and :math:`W_{r2}` (3 x 3) over ``[speed, yaw_rate, accel]``.
     gamma : float
-        :math:`t_2 = \\gamma t_1` (paper: 0.04).
+        :math:`t_2 = \\gamma t_1` (default 0; the paper's 0.04 is :data:`PAPER_GAMMA`).
     """
 
-    window: int = 10
+    window: int = WINDOW
     w1: tuple = W_R1
     w2: tuple = W_R2
     gamma: float = GAMMA
@@ -192,8 +210,21 @@ def brute_force_stats(residuals: np.ndarray, window: int, w1=W_R1, w2=W_R2) -> t
 
 
 def alarm_margin(s1, s2, gamma: float = GAMMA) -> np.ndarray:
-    """``min(|s1|, s2 / gamma)``: the alarm at threshold ``t1`` is ``margin > t1``."""
-    return np.minimum(np.abs(np.asarray(s1, float)), np.asarray(s2, float) / gamma)
+    """``min(|s1|, s2 / gamma)``: the alarm at any threshold ``t1 >= 0`` is ``margin > t1``.
+
+    With ``gamma = 0`` the variance test is ``s2 > 0``: the margin is ``|s1|`` where
+    ``s2 > 0`` and 0 elsewhere.
+
+    >>> alarm_margin([3.0, -2.0], [0.04, 1.0], 0.04).tolist(), alarm_margin([3.0, 2.0], [0.0, 1.0], 0.0).tolist()
+    ([1.0, 2.0], [0.0, 2.0])
+    """
+    a1 = np.abs(np.asarray(s1, float))
+    s2 = np.asarray(s2, float)
+    if gamma > 0:
+        return np.minimum(a1, s2 / gamma)
+    if gamma < 0:
+        raise ValueError(f"gamma must be >= 0, got {gamma}")
+    return np.where(s2 > 0, a1, 0.0)
 
 
 def alarms(s1, s2, threshold: float, gamma: float = GAMMA) -> np.ndarray:
@@ -204,7 +235,7 @@ def alarms(s1, s2, threshold: float, gamma: float = GAMMA) -> np.ndarray:
 def alarms_for_thresholds(s1, s2, thresholds, gamma: float = GAMMA) -> np.ndarray:
     """Alarms for many ``t1`` at once, shape ``(len(s1), len(thresholds))``.
 
-    >>> alarms_for_thresholds([3.0, -1.0], [1.0, 1.0], [0.5, 2.0]).tolist()
+    >>> alarms_for_thresholds([3.0, -1.0], [1.0, 1.0], [0.5, 2.0], gamma=0.04).tolist()
     [[True, True], [True, False]]
     """
     th = np.asarray(thresholds, dtype=float)
@@ -214,7 +245,7 @@ def alarms_for_thresholds(s1, s2, thresholds, gamma: float = GAMMA) -> np.ndarra
 def alarm_counts(s1, s2, thresholds, gamma: float = GAMMA) -> np.ndarray:
     """Number of alarmed samples for each ``t1``, in O((n + k) log n) (sorted margins).
 
-    >>> alarm_counts([3.0, -1.0, 0.2], [1.0, 1.0, 1.0], [0.1, 0.5, 2.0]).tolist()
+    >>> alarm_counts([3.0, -1.0, 0.2], [1.0, 1.0, 1.0], [0.1, 0.5, 2.0], gamma=0.04).tolist()
     [3, 2, 1]
     """
     m = np.sort(alarm_margin(s1, s2, gamma))

@@ -5,6 +5,8 @@ Kernels (numba) live in :mod:`~vids.estimate.sigma`, :mod:`~vids.estimate.ukf`,
 :class:`Estimator` objects with named results.
 """
 
+import vids.model._cache  # noqa: F401  (drop stale cross-module numba caches first)
+
 from vids.estimate.filters import Belief, Estimator, Innovation, KalmanEstimator, UnscentedEstimator
 from vids.estimate.noise import measurement_covariance, process_covariance, sensor_variance
 from vids.estimate.sigma import MerwePoints

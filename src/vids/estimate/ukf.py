@@ -1,4 +1,4 @@
-"""Unscented Kalman filter kernels (numba) and a numpy-level estimator.
+"""Unscented Kalman filter update kernels (numba); the estimator object is in :mod:`.filters`.
 
 Symbols: ``x`` state mean, ``P`` its covariance, ``Q`` process noise, ``R``
 measurement noise, ``z`` measurement, ``y`` innovation (residual), ``S`` its
@@ -26,7 +26,12 @@ Here :math:`h` is the identity (the three sensors measure the state), applied
 to the present components only (``mask``), so a reading that is missing is
 left out of the update (implemented by making :math:`S` block-diagonal with
 identity blocks for absent readings, :func:`masked_innovation_cov`, which is
-exactly the update with the present readings alone).  NIS is
+exactly the update with the present readings alone).  Because :math:`h` is the
+identity, the unscented measurement transform of re-drawn points is exact:
+:math:`\\bar z = \\bar x`, :math:`S = \\bar P + R`, :math:`P_{xz} = \\bar P`.
+:func:`identity_update` computes that closed form (the monitor kernel uses it;
+one Cholesky fewer per sample), :func:`ukf_update` the sigma-point form; tests
+check both against filterpy 2.0.0 to 1e-9.  NIS is
 :math:`y^T S^{-1} y`.  Kernels take preallocated scratch (``work``) so the hot
 path never allocates (and never reshapes: numba's reshape costs ~50 ns).
 """

@@ -1,5 +1,7 @@
 """Dynamics models: features, the paper's MLP, yaw and physics fits, online adaptation."""
 
+import vids.model._cache  # noqa: F401  (drop stale cross-module numba caches first)
+
 from vids.model.adapt import AdaptConfig, adapt_rate
 from vids.model.features import FEATURES, Normaliser, lead_steps, supervised_pairs, unified_pedal
 from vids.model.mlp import MlpConfig, MlpFit, TrainReport, fit_mlp

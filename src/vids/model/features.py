@@ -85,7 +85,7 @@ def lead_steps(dt: float, lead_s: float = LEAD_S, source: str | None = None) -> 
     >>> lead_steps(0.03)
     Traceback (most recent call last):
     ...
-    vids.errors.InputError: sample interval 0.03 s cannot express the 50 ms lead (1.667 intervals); use a rate that divides 20 Hz, e.g. 20, 40, 100 Hz
+    vids.errors.InputError: column 't': sample interval 0.03 s cannot express the 50 ms lead (1.667 intervals); use a rate that divides 20 Hz, e.g. 20, 40, 100 Hz
     """
     if not np.isfinite(dt) or dt <= 0:
         raise InputError(f"sample interval {dt!r} s is not positive", file=source, column="t")
@@ -122,7 +122,7 @@ def outlier_rows(trace: pd.DataFrame) -> np.ndarray:
     """Boolean mask of outlier rows (rule in the module docstring).
 
     >>> import pandas as pd
-    >>> a = np.sin(np.arange(40) / 5.0); a[20] += 5.0
+    >>> a = np.sin(np.arange(40) / 5.0) + np.random.default_rng(0).normal(0, 0.05, 40); a[20] += 5.0
     >>> tr = pd.DataFrame({"speed": np.full(40, 10.0), "yaw_rate": np.zeros(40), "accel": a})
     >>> np.flatnonzero(outlier_rows(tr)).tolist()
     [20]

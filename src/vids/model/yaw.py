@@ -17,8 +17,8 @@ Three numbers, :math:`\\alpha = e^{-\\Delta t/\\tau}`, :math:`c = (1-\\alpha)/(L
 (steering ratio :math:`i` folded in) and :math:`K`, are fitted by least squares to
 the same attack-free data as the MLP: for each :math:`K` on a log grid
 (0 and 1e-5 ... 1e-1 s^2/m^2) the model is linear in :math:`(\\alpha, c)`; the
-grid point with the least squared error wins.  :math:`\\alpha` is kept in
-[0, 0.999].  No vehicle parameter is needed.
+grid point with the least squared error wins and is refined by a bounded scalar
+search between its grid neighbours.  :math:`\\alpha` is kept in [0, 0.999].  No vehicle parameter is needed.
 
 Examples
 --------
@@ -59,20 +59,20 @@ class YawModel:
     @classmethod
     def fit(cls, speed, steer, yaw_rate, yaw_rate_next) -> "YawModel":
         """Least squares over the K grid (see the module docstring)."""
+        from scipy.optimize import minimize_scalar
+
         v, s, r, rn = (np.asarray(a, dtype=float) for a in (speed, steer, yaw_rate, yaw_rate_next))
         if len(v) < 3:
             return cls(ALPHA_MAX, 0.0, 0.0)
-        best = (np.inf, ALPHA_MAX, 0.0, 0.0)
-        for k in K_GRID:
-            u = v * s / (1.0 + k * v * v)
-            a, c = _ls2(r, u, rn)
-            if not 0.0 <= a <= ALPHA_MAX:
-                a = min(max(a, 0.0), ALPHA_MAX)
-                uu = float(u @ u)
-                c = float(u @ (rn - a * r)) / uu if uu > 0 else 0.0
-            sse = float(np.sum((rn - a * r - c * u) ** 2))
-            if sse < best[0]:
-                best = (sse, a, c, k)
+        fits = [_fit_at(k, v, s, r, rn) for k in K_GRID]
+        i = int(np.argmin([f[0] for f in fits]))
+        best = fits[i] + (K_GRID[i],)
+        lo, hi = K_GRID[max(i - 1, 0)], K_GRID[min(i + 1, len(K_GRID) - 1)]
+        if hi > lo:
+            res = minimize_scalar(lambda k: _fit_at(k, v, s, r, rn)[0], bounds=(lo, hi), method="bounded",
+                                  options={"xatol": 1e-7})
+            if res.fun < best[0]:
+                best = _fit_at(res.x, v, s, r, rn) + (float(res.x),)
         return cls(float(best[1]), float(best[2]), float(best[3]))
 
     def predict(self, yaw_rate, speed, steer):
@@ -85,6 +85,17 @@ class YawModel:
     @classmethod
     def from_array(cls, a) -> "YawModel":
         return cls(float(a[0]), float(a[1]), float(a[2]))
+
+
+def _fit_at(k, v, s, r, rn) -> tuple[float, float, float]:
+    """(sse, alpha, gain) of the least-squares fit at understeer ``k``."""
+    u = v * s / (1.0 + k * v * v)
+    a, c = _ls2(r, u, rn)
+    if not 0.0 <= a <= ALPHA_MAX:
+        a = min(max(a, 0.0), ALPHA_MAX)
+        uu = float(u @ u)
+        c = float(u @ (rn - a * r)) / uu if uu > 0 else 0.0
+    return float(np.sum((rn - a * r - c * u) ** 2)), a, c
 
 
 def _ls2(r: np.ndarray, u: np.ndarray, y: np.ndarray) -> tuple[float, float]:

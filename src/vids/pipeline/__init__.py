@@ -5,6 +5,8 @@
 True
 """
 
+import vids.model._cache  # noqa: F401  (drop stale cross-module numba caches first)
+
 from vids.pipeline.model import DetectorConfig, MethodFit, Model
 from vids.pipeline.monitor import Monitor, Residual, Verdict
 from vids.pipeline.registry import METHODS, get_method

@@ -17,7 +17,9 @@ One step at time ``t`` with commands and readings:
    three readings cannot initialise; the next one tries again).
 2. Otherwise ``round(gap / dt)`` predictions with the previous sample's commands
    (held across missing samples; ``bridged`` counts the extra ones), then an
-   update with the readings that are present (finite).  No reading present:
+   update with the readings that are present (finite; UKF: the exact closed
+   form for the identity measurement, :func:`vids.estimate.ukf.identity_update`;
+   KF: Joseph form).  No reading present:
    predict only; the window is not advanced; ``missing`` is set (also when only
    some readings or commands are missing; missing commands are held).
 3. The innovation (absent components as 0) enters the window; ``s1``, ``s2`` and

@@ -14,7 +14,8 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
-from vids.detect.cusum import GAMMA, W_R1, W_R2
+from vids.detect.calibrate import FALSE_ALARM_RATE
+from vids.detect.cusum import GAMMA, W_R1, W_R2, WINDOW
 from vids.errors import InputError, SpecError
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
@@ -36,11 +37,11 @@ RATE_TOLERANCE = 0.01
 class DetectorConfig:
     """Window CUSUM settings shared by both methods (:mod:`vids.detect.cusum`)."""
 
-    window: int = 10
+    window: int = WINDOW
     w1: tuple = W_R1
     w2: tuple = W_R2
     gamma: float = GAMMA
-    false_alarm_rate: float = 0.002
+    false_alarm_rate: float = FALSE_ALARM_RATE
 
 
 @dataclass(frozen=True)

@@ -215,8 +215,10 @@ def _build(src, header, arrays) -> Model:
     w2 = np.asarray(header["W_r2"], dtype=float)
     if w2.shape != (3, 3) or not np.isfinite(w2).all():
         _fail(src, "W_r2 must be a finite 3 x 3 matrix")
-    detector = DetectorConfig(window, tuple(w1), tuple(map(tuple, w2)), _number(src, header, "gamma", positive=True),
-                              _number(src, header, "false_alarm_rate"))
+    gamma = _number(src, header, "gamma")
+    if gamma < 0:
+        _fail(src, f"gamma must be >= 0, got {gamma}")
+    detector = DetectorConfig(window, tuple(w1), tuple(map(tuple, w2)), gamma, _number(src, header, "false_alarm_rate"))
     methods = {}
     for name in METHODS:
         t1 = header["methods"][name]["threshold"]

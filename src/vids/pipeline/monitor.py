@@ -10,7 +10,7 @@ Examples
 >>> v.reset, v.alarm, v.residual.accel
 (True, False, 0.0)
 >>> v = mon.step({"t": 0.05, "throttle": 0.2, "brake": 0.0, "steer": 0.0, "speed": 10.0, "yaw_rate": 0.0})
->>> v.missing, np.isnan(v.residual.accel), np.isfinite(v.residual.speed)
+>>> v.missing, bool(np.isnan(v.residual.accel)), bool(np.isfinite(v.residual.speed))
 (True, True, True)
 """
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 import os
 import sys
 from dataclasses import fields, replace
-from typing import Iterable
 
 import numpy as np
 import pandas as pd
@@ -75,8 +74,8 @@ def _configs(config: dict):
         raise SpecError(f"false-alarm rate must be in [0, 1), got {d.false_alarm_rate}")
     if int(groups["mlp"].max_epochs) < 1:
         raise SpecError(f"epochs must be at least 1, got {groups['mlp'].max_epochs}")
-    if not float(d.gamma) > 0:
-        raise SpecError(f"gamma must be positive, got {d.gamma}")
+    if not float(d.gamma) >= 0:
+        raise SpecError(f"gamma must be >= 0, got {d.gamma}")
     if not max_gap > 0:
         raise SpecError(f"max_gap must be positive, got {max_gap}")
     return groups, max_gap
