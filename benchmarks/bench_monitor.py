@@ -85,30 +85,36 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=50_000)
     ap.add_argument("--detect-samples", type=int, default=100_000)
     ap.add_argument("--reference-steps", type=int, default=2_000)
+    ap.add_argument("--profile", action="append", choices=["paper", "robust"],
+                    help="training profile(s) to time (default both; robust has innovation gating on)")
     args = ap.parse_args()
 
     from vids.pipeline.training import train
 
-    model = train(drives(1200.0), seed=0)
+    train_drives = drives(1200.0)
     long = pd.concat(drives(args.detect_samples / 20.0, seed=100), ignore_index=True)
     long["t"] = np.arange(len(long)) * 0.05
     rows = long.iloc[: args.steps][["t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel"]].to_dict("records")
-    for method in ("ukf-mlp", "kf-physics"):
-        model.detect(long.iloc[:100], method=method)  # compile
-        mon = model.monitor(method=method)
-        step = mon.step
-        t0 = time.perf_counter()
-        for r in rows:
-            step(r)
-        us = (time.perf_counter() - t0) / len(rows) * 1e6
-        adapt = "with adaptation" if method == "ukf-mlp" else "no MLP to adapt"
-        print(f"monitor.step {method:10s} ({adapt}), Python loop over {len(rows)} dict samples: {us:.2f} us/sample")
-    for method in ("ukf-mlp", "kf-physics"):
-        t0 = time.perf_counter()
-        v = model.detect(long, method=method)
-        us = (time.perf_counter() - t0) / len(long) * 1e6
-        print(f"detect {method:10s} over {len(long)} samples: {us:.2f} us/sample "
-              f"({len(long) / 20 / 3600:.2f} h of driving in {us * len(long) / 1e6:.2f} s; alarms {int(v.alarm.sum())})")
+    for profile in args.profile or ["paper", "robust"]:
+        model = train(train_drives, seed=0, profile=profile)
+        for method in ("ukf-mlp", "kf-physics"):
+            model.detect(long.iloc[:100], method=method)  # compile
+            mon = model.monitor(method=method)
+            step = mon.step
+            t0 = time.perf_counter()
+            for r in rows:
+                step(r)
+            us = (time.perf_counter() - t0) / len(rows) * 1e6
+            adapt = "with adaptation" if method == "ukf-mlp" else "no MLP to adapt"
+            print(f"[{profile}, gate {model.gating.describe()}] monitor.step {method:10s} ({adapt}), Python loop "
+                  f"over {len(rows)} dict samples: {us:.2f} us/sample")
+        for method in ("ukf-mlp", "kf-physics"):
+            t0 = time.perf_counter()
+            v = model.detect(long, method=method)
+            us = (time.perf_counter() - t0) / len(long) * 1e6
+            print(f"[{profile}] detect {method:10s} over {len(long)} samples: {us:.2f} us/sample "
+                  f"({len(long) / 20 / 3600:.2f} h of driving in {us * len(long) / 1e6:.2f} s; "
+                  f"alarms {int(v.alarm.sum())}, gated samples {int((v.gated != 0).sum())})")
     ref = _reference(model, rows, args.reference_steps)
     mon = model.monitor()
     t0 = time.perf_counter()

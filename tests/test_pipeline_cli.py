@@ -31,6 +31,7 @@ def test_train_then_detect(files, capsys):
                  "--false-alarm-rate", "0.01"]) == 0
     out, err = capsys.readouterr()
     assert "thresholds t1" in out and "epoch" in out and "ukf-mlp" in out and "kf-physics" in out
+    assert out.startswith("profile paper:") and "0.01 per sample" in out
     assert "training on" in err
     for method in ("ukf-mlp", "kf-physics"):
         verdicts = d / f"v-{method}.csv"
@@ -38,7 +39,8 @@ def test_train_then_detect(files, capsys):
         line = capsys.readouterr().out.strip().splitlines()[-1]
         assert line.startswith("samples 1200, alarms") and "f1" in line and "tp_rate" in line
         v = pd.read_csv(verdicts)
-        assert list(v.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "attack"]
+        assert list(v.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
+                                   "attack"]
         assert len(v) == 1200
     verdicts = d / "v.parquet"
     assert main(["detect", "--model", model, attacked, "-o", str(verdicts), "--no-adapt", "--threshold", "1e9"]) == 0
@@ -63,3 +65,18 @@ def test_user_errors_exit_2(files, capsys, tmp_path):
     write_trace(drive(20.0, seed=1, dt=1 / 30), odd)
     assert main(["train", str(odd), "-o", str(tmp_path / "x.vids")]) == 2
     assert "50 ms lead" in capsys.readouterr().err
+
+
+def test_train_profile_robust(files, capsys, tmp_path):
+    d, paths, attacked, _ = files
+    out_model = tmp_path / "robust.vids"
+    assert main(["train", *paths, "-o", str(out_model), "--epochs", "20", "--profile", "robust"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("profile robust:") and "1 false alarm(s)/h" in out and "gate 6 sigma on speed, yaw_rate" in out
+    from vids.pipeline.modelfile import load_model
+
+    m = load_model(out_model)
+    assert m.profile == "robust" and m.gating.gates().tolist() == [6.0, 6.0, 0.0] and m.detector.gamma == 0.0
+    with pytest.raises(SystemExit) as exc:
+        main(["train", *paths, "-o", str(out_model), "--profile", "fast"])
+    assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err

@@ -10,15 +10,20 @@ import pytest
 from _plant import drive, trained_model
 import vids
 from vids.errors import InputError, ModelFileError, SpecError
+from vids.estimate.gating import GATE_BITS
 from vids.pipeline.modelfile import load_model
 
 
-@pytest.mark.parametrize("method,adapt", [("ukf-mlp", True), ("ukf-mlp", False), ("kf-physics", None)])
-def test_detect_equals_streaming_bit_for_bit(method, adapt):
-    model = trained_model()
+@pytest.mark.parametrize("method,adapt,profile", [
+    ("ukf-mlp", True, "paper"), ("ukf-mlp", False, "paper"), ("kf-physics", None, "paper"),
+    ("ukf-mlp", True, "robust"), ("kf-physics", None, "robust"),  # innovation gating on
+])
+def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
+    model = trained_model(profile=profile)
     tr = drive(40.0, seed=21, actuator_attack=("throttle", "brake"), pwm={"start": 10.0})
     tr.loc[300:303, "accel"] = np.nan  # missing readings go through the same kernel
     tr.loc[500:, "t"] += 0.1  # a short gap (2 missing samples, bridged)
+    tr.loc[600:620, "speed"] = 0.0  # a zeroed speed reading: gated in the robust profile
     batch = model.detect(tr, method=method, adapt=adapt)
     mon = model.monitor(method=method, adapt=adapt)
     rows = tr.to_dict("records")
@@ -27,13 +32,16 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt):
         "alarm": [int(v.alarm) for v in stream], "s1": [v.s1 for v in stream], "s2": [v.s2 for v in stream],
         "r_speed": [v.residual.speed for v in stream], "r_yaw_rate": [v.residual.yaw_rate for v in stream],
         "r_accel": [v.residual.accel for v in stream], "nis": [v.nis for v in stream],
+        "gated": [sum(GATE_BITS[n] for n in v.gated) for v in stream],
     })
     for col in got.columns:
         a, b = batch[col].to_numpy(dtype=float), got[col].to_numpy(dtype=float)
         assert np.array_equal(a, b, equal_nan=True), col
     assert batch["alarm"].sum() > 0
     assert any(v.bridged == 2 for v in stream)
-    assert list(batch.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "attack"]
+    assert (batch["gated"].sum() > 0) == (profile == "robust")
+    assert list(batch.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
+                                   "attack"]
 
 
 def test_adaptation_changes_weights_only_when_on():
@@ -63,10 +71,45 @@ def test_save_load_round_trip(tmp_path):
     with zipfile.ZipFile(path) as zf:
         header = json.loads(zf.read("header.json"))
     for key in ("format_version", "vids_version", "normalisation", "window", "W_r1", "W_r2", "gamma",
-                "adaptation", "sample_rate_hz", "training_columns", "arrays_sha256"):
+                "adaptation", "sample_rate_hz", "training_columns", "arrays_sha256", "profile", "gating",
+                "false_alarms_per_hour", "false_alarm_rate"):
         assert key in header
-    assert header["W_r1"] == [0.0, 0.01, 1.0]
+    assert header["W_r1"] == [0.0, 0.01, 1.0] and header["profile"] == "paper" and header["gamma"] == 0.04
+    assert header["gating"]["gate"] == [0.0, 0.0, 0.0] and header["false_alarm_rate"] is None
+    cal = header["training"]["calibration"]["ukf-mlp"]
+    assert cal["rule"] == "false_alarms_per_hour" and cal["threshold"] == model.threshold("ukf-mlp")
     assert [p.name for p in tmp_path.iterdir()] == ["m.vids"]  # atomic write leaves no temporary
+
+
+def test_robust_round_trip_keeps_gating_and_profile(tmp_path):
+    model = trained_model(profile="robust")
+    path = tmp_path / "r.vids"
+    model.save(path)
+    back = load_model(path)
+    assert back.profile == "robust" and back.gating == model.gating and back.detector == model.detector
+    assert back.training["calibration"] == model.training["calibration"]
+    tr = drive(20.0, seed=23, sensor_attack=("speed",), pwm={"start": 5.0})
+    pd.testing.assert_frame_equal(back.detect(tr), model.detect(tr))
+
+
+def _as_version_1(h):
+    """A header as vids wrote it before profiles, gating and the per-hour calibration."""
+    for key in ("profile", "gating", "false_alarms_per_hour", "calibration_data"):
+        del h[key]
+    h["format_version"], h["false_alarm_rate"] = 1, 0.01
+    return h
+
+
+def test_version_1_files_load_with_gating_off(tmp_path):
+    path = tmp_path / "old.vids"
+    model = trained_model()
+    model.save(path)
+    _rewrite(path, header=_as_version_1)
+    old = load_model(path)
+    assert old.profile == "custom" and not old.gating.enabled and old.detector.false_alarm_rate == 0.01
+    assert old.detector.calibration_data == "held_out"  # what version 1 calibrated on
+    tr = drive(20.0, seed=26)
+    pd.testing.assert_frame_equal(old.detect(tr), model.detect(tr))
 
 
 def _rewrite(path, header=None, arrays=None):

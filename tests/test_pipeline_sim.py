@@ -2,6 +2,8 @@
 
 Statistical checks over several drives (no golden indices): the learned-dynamics
 UKF flags actuator and sensor DoS, the physics KF baseline is clearly weaker,
+the robust profile catches every speed-DoS pulse at its calibrated threshold
+while new attack-free drives raise about one false alarm per hour at most,
 online adaptation tracks a heavier car and barely moves during an attack.
 """
 
@@ -11,45 +13,91 @@ import numpy as np
 import pytest
 
 simulate_mod = pytest.importorskip("vids.simulate")
+from vids.evaluate import Run, evaluate_runs, false_alarms  # noqa: E402
 from vids.pipeline.training import train  # noqa: E402
 
 SCENARIOS = ("urban", "suburban", "highway", "mixed")
 SEEDS = (900, 901, 902)
+PWM = "@20s,period=2s,duty=0.5"
 
 
 @pytest.fixture(scope="module")
-def model():
-    drives = [simulate_mod.simulate(s, duration=450.0, seed=10 + i) for i, s in enumerate(SCENARIOS)]
+def drives():
+    return [simulate_mod.simulate(s, duration=450.0, seed=10 + i) for i, s in enumerate(SCENARIOS)]
+
+
+@pytest.fixture(scope="module")
+def model(drives):
+    return train(drives, seed=0, profile="robust")
+
+
+@pytest.fixture(scope="module")
+def paper_model(drives):
     return train(drives, seed=0)
 
 
-def _f1(v):
-    a, y = v["alarm"].to_numpy() != 0, v["attack"].to_numpy() != 0
-    tp = np.sum(a & y)
-    return 2 * tp / (2 * tp + np.sum(a & ~y) + np.sum(~a & y))
-
-
-@pytest.mark.parametrize("attack,ukf_min", [
-    ("dos-actuator:throttle+brake@20s,period=2s,duty=0.5", 0.55),
-    ("dos-sensor:accel@20s,period=2s,duty=0.5", 0.3),
-    ("dos-sensor:speed@20s,period=2s,duty=0.5", 0.35),
-])
-def test_ukf_mlp_flags_dos_and_beats_the_baseline(model, attack, ukf_min):
-    ukf, kf = [], []
+def _evaluate(model, attack, method="ukf-mlp"):
+    runs = []
     for seed in SEEDS:
         tr = simulate_mod.simulate("mixed", duration=120.0, seed=seed, attack=attack)
-        ukf.append(_f1(model.detect(tr)))
-        kf.append(_f1(model.detect(tr, method="kf-physics")))
-    assert np.mean(ukf) > ukf_min
-    assert np.mean(ukf) > np.mean(kf) + 0.2
-    assert min(u - k for u, k in zip(ukf, kf)) > 0
+        runs.append(Run(str(seed), tr, model.detect(tr, method=method)))
+    return evaluate_runs(runs, gamma=model.gamma(method), threshold=model.threshold(method), method=method)
 
 
-def test_calibrated_false_alarms_on_fresh_attack_free_drives(model):
-    """The held-out calibration transfers: attack-free alarm fraction near the 1 % target."""
-    fractions = [model.detect(simulate_mod.simulate(s, duration=300.0, seed=300 + i))["alarm"].mean()
-                 for i, s in enumerate(SCENARIOS)]
-    assert np.mean(fractions) < 3 * model.detector.false_alarm_rate
+def test_ukf_mlp_flags_actuator_dos_and_beats_the_baseline(model):
+    """Best per-sample F1 over thresholds (the paper's Table 3 criterion)."""
+    attack = "dos-actuator:throttle+brake" + PWM
+    ukf, kf = _evaluate(model, attack), _evaluate(model, attack, "kf-physics")
+    assert ukf.optimal.f1 > 0.55
+    assert ukf.optimal.f1 > kf.optimal.f1 + 0.1
+
+
+def test_gated_speed_dos_is_plain_for_both_methods(model):
+    """With the gate a zeroed speed leaves a residual of about -speed whatever the dynamics model."""
+    attack = "dos-sensor:speed" + PWM
+    ukf, kf = _evaluate(model, attack), _evaluate(model, attack, "kf-physics")
+    assert ukf.optimal.f1 > 0.85 and kf.optimal.f1 > 0.85
+    assert ukf.optimal.f1 > kf.optimal.f1 - 0.02
+
+
+def test_accel_dos_is_found_where_it_changes_the_reading(model):
+    """Accel DoS changes only readings far from zero (oracle F1 ~0.4); the alarm follows them."""
+    ev = _evaluate(model, "dos-sensor:accel" + PWM)
+    assert ev.optimal_events["detected_fraction"] > 0.9
+    assert ev.oracle_f1 < 0.6
+
+
+def test_robust_catches_speed_dos_pulses_at_the_calibrated_threshold(model):
+    ev = _evaluate(model, "dos-sensor:speed" + PWM)
+    assert ev.events["detected_fraction"] > 0.9
+    assert ev.events["median_delay_s"] <= 0.25
+    assert ev.at_threshold.f1 > 0.85 and ev.at_threshold.fp_rate < 0.1
+
+
+def test_gating_fixes_the_state_following_a_zeroed_speed(model):
+    """Same model without the gate: the state follows the zeroed reading and the F1 falls."""
+    ungated = dataclasses.replace(model, gating=dataclasses.replace(model.gating, gate=0.0))
+    attack = "dos-sensor:speed" + PWM
+    assert _evaluate(model, attack).optimal.f1 > _evaluate(ungated, attack).optimal.f1 + 0.1
+
+
+@pytest.mark.parametrize("profile", ["robust", "paper"])
+def test_calibrated_false_alarms_on_fresh_attack_free_drives(model, paper_model, profile):
+    """Calibrated for 1 false alarm per hour: 40 min of new normal driving raise at most a few."""
+    m = model if profile == "robust" else paper_model
+    count, hours = 0, 0.0
+    for i, s in enumerate(SCENARIOS):
+        tr = simulate_mod.simulate(s, duration=600.0, seed=300 + i)
+        fa = false_alarms(tr["t"].to_numpy(), np.zeros(len(tr)), m.detect(tr)["alarm"].to_numpy())
+        count, hours = count + fa.count, hours + fa.hours
+    assert hours == pytest.approx(40 / 60, rel=0.01)
+    assert count <= 4  # Poisson(0.67) exceeds 4 with probability < 0.1 %; a 1 %-per-sample rule gave ~700
+
+
+def test_paper_profile_keeps_the_paper_settings(paper_model):
+    d = paper_model.detector
+    assert (paper_model.profile, d.gamma, paper_model.adapt.learning_rate) == ("paper", 0.04, 1e-3)
+    assert tuple(d.w1) == (0.0, 0.01, 1.0) and not paper_model.gating.enabled
 
 
 def test_adaptation_tracks_a_heavier_car(model):

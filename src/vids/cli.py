@@ -4,7 +4,8 @@ Each sub-command lives in :mod:`vids.commands` as a module with
 ``register(subparsers)``, which adds its parser and sets ``func`` to a callable
 taking the parsed arguments and returning an exit status.
 
-Exit status: 0 success; 2 user error (one line on stderr, no traceback);
+Exit status: 0 success; 2 user error (one line on stderr, no traceback), also
+an operating-system error on a named file (permission denied, disk full);
 1 internal error.
 """
 
@@ -71,6 +72,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:  # a file the user named cannot be read or written (permissions, disk full, ...)
+        if exc.filename is None:
+            raise
+        sys.stderr.write(f"vids {args.command}: error: {exc.filename}: {exc.strerror or exc}\n")
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -91,9 +91,38 @@ def _frames(reader, src: str, suffix: str) -> Iterator:
             for msg in reader:
                 count += 1
                 yield msg
-    except (ValueError, IndexError, KeyError, EOFError, OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
+        line = _first_bad_text_line(src)
+        raise InputError(
+            f"not UTF-8 text in a {FORMATS[suffix]} log ({exc.reason}; byte {exc.object[exc.start]:#04x})",
+            file=src,
+            row=line,
+        ) from None
+    except (ValueError, IndexError, KeyError, EOFError, OSError) as exc:
         raise InputError(
             f"malformed {FORMATS[suffix]} record after frame {count} ({type(exc).__name__}: {str(exc)[:100]})",
             file=src,
             row=count + 1,
         ) from None
+
+
+def _first_bad_text_line(src: str) -> int | None:
+    """The 1-based line of the first byte that is not UTF-8 (python-can decodes in blocks, so its
+    error does not say); ``None`` when it cannot be found."""
+    import codecs
+    import gzip
+
+    opener = gzip.open if src.lower().endswith(".gz") else open
+    decoder = codecs.getincrementaldecoder("utf-8")()
+    line = 1
+    try:
+        with opener(src, "rb") as fh:
+            while block := fh.read(1 << 16):
+                try:
+                    decoder.decode(block)
+                except UnicodeDecodeError as exc:
+                    return line + block[: exc.start].count(b"\n")
+                line += block.count(b"\n")
+    except (OSError, EOFError):
+        return None
+    return None

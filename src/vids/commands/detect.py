@@ -9,7 +9,7 @@ def register(subparsers, name: str) -> None:
     p = subparsers.add_parser(
         name, help="run the detector over a trace and write per-sample verdicts",
         description="Run MODEL's estimator and window CUSUM over TRACE and write the verdict table "
-                    "(t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis[, attack]) to VERDICTS "
+                    "(t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis, gated[, attack]) to VERDICTS "
                     "(CSV or Parquet by extension). Prints one summary line; with an attack column, "
                     "per-sample TP/FP/TN/FN rates and F1 too.")
     p.add_argument("trace", metavar="TRACE", help="trace to check (CSV or Parquet)")

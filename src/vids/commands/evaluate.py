@@ -35,7 +35,9 @@ def run(args) -> int:
     traces = []
     for path in args.traces:
         print(f"reading {path}", file=sys.stderr)
-        traces.append(vids.read_trace(path))
+        trace = vids.read_trace(path)
+        model.check_rate(trace, path)  # before any work, and naming the file
+        traces.append(trace)
     result = evaluate(model, traces, method=args.method, threshold=args.threshold, thresholds=thresholds,
                       names=[Path(p).name for p in args.traces])
     d = result.to_dict()

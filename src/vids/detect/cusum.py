@@ -18,20 +18,18 @@ residual", so its weight 1 is the acceleration's.  Our residual order is
 ``[speed, yaw_rate, accel]``, hence :data:`W_R1` ``= [0, 0.01, 1]`` and
 :data:`W_R2` ``= diag(0, 0.01, 1)``: acceleration 1, yaw rate 0.01, speed 0.
 
-**Default window and gamma (tuned on the embedded simulator).** ``N = 4``
-samples (0.2 s at 20 Hz): on 1 s PWM pulses the per-sample F1 falls as the
-window grows (the window sum lags the pulse by about ``N/2`` samples and smears
-it into the off phase), while the detection delay grows with ``N``; 3-5 samples
-was best, 4 keeps the median delay under 0.25 s.  :math:`\\gamma` carries units
-(:math:`t_2/t_1`, m/s^2 here) and the paper calls it a tuning parameter: its
-0.04 (:data:`PAPER_GAMMA`) fits its CARLA residuals.  On our simulator the
-variance test works *against* detection: a DoS-zeroed reading is noise-free, so
-the window variance drops exactly while the attack is on (median ``s2`` 0.010 on
-attacked vs 0.106 on other samples of an accel-DoS drive, window 8), and a blocked actuator gives a steady offset, not more
-variance.  With ``gamma = 0.04`` the accel-DoS per-sample F1 was 0.09, with
-``gamma = 0`` 0.46 (UKF-MLP; docs/performance.md).  The default is therefore
-``gamma = 0``: the alarm is :math:`|s_1| > t_1 \\wedge s_2 > 0` (a window that
-is not constant); ``gamma=0.04`` restores the paper's setting.
+**Window and gamma.** The paper gives no window length; ``N = 4`` samples
+(0.2 s at 20 Hz) is vids's default (on 1 s PWM pulses the per-sample F1 falls
+as the window grows: the window sum lags the pulse by about ``N/2`` samples and
+smears it into the off phase; 3-5 samples was best, 4 keeps the median delay
+under 0.25 s).  :math:`\\gamma` carries units (:math:`t_2/t_1`, m/s^2 here) and
+the paper calls it a tuning parameter; its 0.04 (:data:`PAPER_GAMMA`) is the
+default (:data:`GAMMA`, the "paper" profile).  On our simulator the variance
+test works *against* detection: a DoS-zeroed reading is noise-free, so the
+window variance drops exactly while the attack is on, and a blocked actuator
+gives a steady offset, not more variance; the "robust" profile
+(:mod:`vids.pipeline.profiles`) therefore uses ``gamma = 0``: the alarm is then
+:math:`|s_1| > t_1 \\wedge s_2 > 0` (a window that is not constant).
 
 **O(1) per step.** The kernel keeps the window in a ring buffer with running
 sums :math:`\\sum r` and :math:`\\sum r r^T`; then
@@ -65,9 +63,9 @@ from numba import njit
 #: paper weights mapped onto [speed, yaw_rate, accel] (module docstring)
 W_R1 = (0.0, 0.01, 1.0)
 W_R2 = ((0.0, 0.0, 0.0), (0.0, 0.01, 0.0), (0.0, 0.0, 1.0))
-#: the paper's gamma (eq. 20); see "Default gamma" in the module docstring
+#: the paper's gamma (eq. 20), the default; see "Window and gamma" in the module docstring
 PAPER_GAMMA = 0.04
-GAMMA = 0.0
+GAMMA = PAPER_GAMMA
 WINDOW = 4
 ACC_SIZE = 16
 A_COUNT, A_HEAD, A_SUM, A_SUMSQ = 0, 1, 2, 5
@@ -167,7 +165,7 @@ class WindowCusum:
     w1, w2 : sequence
         :math:`W_{r1}` (3) and :math:`W_{r2}` (3 x 3) over ``[speed, yaw_rate, accel]``.
     gamma : float
-        :math:`t_2 = \\gamma t_1` (default 0; the paper's 0.04 is :data:`PAPER_GAMMA`).
+        :math:`t_2 = \\gamma t_1` (default the paper's 0.04, :data:`PAPER_GAMMA`).
     """
 
     window: int = WINDOW

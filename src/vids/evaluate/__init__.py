@@ -17,6 +17,9 @@ def evaluate(model, traces, method: str = "ukf-mlp", threshold: float | None = N
     """Run ``model`` on each trace and evaluate the verdicts (see :func:`evaluate_runs`)."""
     traces = list(traces)
     names = list(names) if names is not None else [f"trace{i}" for i in range(len(traces))]
+    for name, tr in zip(names, traces):  # a trace at another rate: an InputError naming it, before any work
+        if hasattr(tr, "columns") and "t" in tr.columns:
+            model.check_rate(tr, name)
     runs_ = [Run(n, tr, model.detect(tr, method=method, threshold=threshold)) for n, tr in zip(names, traces)]
     t1 = threshold if threshold is not None else model.threshold(method)
     return evaluate_runs(runs_, gamma=model.gamma(method), threshold=t1, method=method, thresholds=thresholds)

@@ -16,14 +16,15 @@ normalised units) and each parameter moves by at most :math:`l` per step, so
 :math:`\\|\\Delta\\theta\\|_\\infty \\le lr/2` per sample whatever the data: the
 weights can drift only slowly and never diverge.
 
-Defaults (:class:`AdaptConfig`, tuned on the embedded simulator; the paper gives
-no values): ``lr = 1e-4``, a tenth of the training rate: single-sample Adam steps
-at the training rate 1e-3 learned the attacks' own dynamics (per-sample F1 of
-speed-sensor DoS 0.69 frozen, 0.53 adapting) and over-fitted recent driving
-(residual *rose* on one heavier-car drive), while 1e-4 keeps the F1 of the frozen
-model and still lowers the residual on a +20 % mass car (tests).
-``S_rate = 10`` per unit residual norm: with normal residual norms ~0.1 the rate
-is ~0.1-0.3 lr, at norm 1 it is 5e-5 lr.
+Defaults (:class:`AdaptConfig`): the paper's, ``lr = 1e-3`` (its training rate,
+Table 2) with its rate rule (eq. 14).  The "robust" profile
+(:mod:`vids.pipeline.profiles`) uses ``lr = 1e-4``: single-sample Adam steps at
+1e-3 learned the attacks' own dynamics (per-sample F1 of speed-sensor DoS 0.69
+frozen, 0.53 adapting) and over-fitted recent driving (the residual *rose* on
+one heavier-car drive), while 1e-4 keeps the F1 of the frozen model and still
+lowers the residual on a +20 % mass car (tests).  ``S_rate = 10`` per unit
+residual norm (the paper gives no value): with normal residual norms ~0.1 the
+rate is ~0.1-0.3 lr, at norm 1 it is 5e-5 lr.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class AdaptConfig:
     """Online-adaptation settings (module docstring)."""
 
     enabled: bool = True
-    learning_rate: float = 1e-4
+    learning_rate: float = 1e-3
     s_rate: float = 10.0
     grad_clip: float = 10.0
     beta1: float = 0.9
@@ -50,7 +51,7 @@ class AdaptConfig:
     eps: float = 1e-8
 
 
-def adapt_rate(residual_norm, learning_rate: float = 1e-4, s_rate: float = 10.0):
+def adapt_rate(residual_norm, learning_rate: float = 1e-3, s_rate: float = 10.0):
     """Paper eq. 14 times the base rate.
 
     >>> adapt_rate(0.0, learning_rate=1e-3)

@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 
 from vids.detect.cusum import ACC_SIZE, window_push, window_reset, window_stats
+from vids.estimate.gating import innovation_gate
 from vids.estimate.kf import kf_predict
 from vids.estimate.linalg import condition_covariance
 from vids.estimate.sigma import sigma_points, unscented_transform
@@ -65,7 +66,7 @@ CFG, CFG_SIZE = _layout((
     ("lam", 1), ("Wm", 7), ("Wc", 7), ("norm", 22), ("yaw", 3), ("phys", 3),
     ("w", 12), ("t1", 1), ("t2", 1),
     ("adapt", 1), ("lr", 1), ("s_rate", 1), ("grad_clip", 1), ("beta1", 1), ("beta2", 1), ("eps", 1),
-    ("p_floor", 1), ("p_ceiling", 1), ("limit", 3),
+    ("p_floor", 1), ("p_ceiling", 1), ("limit", 3), ("gate", 3), ("gate_release", 3),
 ))
 C_METHOD, C_DT, C_LEAD, C_HIDDEN, C_MAXGAP = CFG["method"], CFG["dt"], CFG["lead"], CFG["hidden"], CFG["max_gap"]
 C_LAM, C_WM, C_WC, C_NORM, C_YAW, C_PHYS = CFG["lam"], CFG["Wm"], CFG["Wc"], CFG["norm"], CFG["yaw"], CFG["phys"]
@@ -73,24 +74,25 @@ C_W, C_T1, C_T2 = CFG["w"], CFG["t1"], CFG["t2"]
 C_ADAPT, C_LR, C_SRATE, C_GCLIP = CFG["adapt"], CFG["lr"], CFG["s_rate"], CFG["grad_clip"]
 C_B1, C_B2, C_EPS = CFG["beta1"], CFG["beta2"], CFG["eps"]
 C_PFLOOR, C_PCEIL, C_LIMIT = CFG["p_floor"], CFG["p_ceiling"], CFG["limit"]
+C_GATE, C_GREL = CFG["gate"], CFG["gate_release"]
 #: mats[0] = Q, mats[1] = R, mats[2] = P0
 M_Q, M_R, M_P0 = 0, 1, 2
 
 FS, FS_SIZE = _layout((
     ("x", 3), ("t", 1), ("init", 1), ("cmd", 3), ("beta_t", 2),
-    ("feat_count", 1), ("feat_head", 1), ("s1", 1), ("s2", 1), ("alarm", 1), ("steps", 1),
+    ("feat_count", 1), ("feat_head", 1), ("s1", 1), ("s2", 1), ("alarm", 1), ("steps", 1), ("gate_count", 3),
 ))
 F_X, F_T, F_INIT, F_CMD = FS["x"], FS["t"], FS["init"], FS["cmd"]
 F_BETA_T, F_FCOUNT, F_FHEAD = FS["beta_t"], FS["feat_count"], FS["feat_head"]
-F_S1, F_S2, F_ALARM, F_STEPS = FS["s1"], FS["s2"], FS["alarm"], FS["steps"]
+F_S1, F_S2, F_ALARM, F_STEPS, F_GCOUNT = FS["s1"], FS["s2"], FS["alarm"], FS["steps"], FS["gate_count"]
 
 OUT, OUT_SIZE = _layout((
     ("alarm", 1), ("s1", 1), ("s2", 1), ("r", 3), ("nis", 1), ("missing", 1), ("reset", 1),
-    ("bridged", 1), ("lr", 1), ("x", 3), ("S", 3),
+    ("bridged", 1), ("lr", 1), ("x", 3), ("S", 3), ("gated", 1),
 ))
 O_ALARM, O_S1, O_S2, O_R, O_NIS = OUT["alarm"], OUT["s1"], OUT["s2"], OUT["r"], OUT["nis"]
-O_MISSING, O_RESET, O_BRIDGED, O_LR, O_X, O_S = (OUT["missing"], OUT["reset"], OUT["bridged"], OUT["lr"],
-                                                 OUT["x"], OUT["S"])
+O_MISSING, O_RESET, O_BRIDGED, O_LR, O_X, O_S, O_GATED = (OUT["missing"], OUT["reset"], OUT["bridged"], OUT["lr"],
+                                                          OUT["x"], OUT["S"], OUT["gated"])
 
 #: scratch: ``work`` floats (step locals; update vectors; then one region that prediction and
 #: adaptation use in turn); ``smat`` 3 x 3 matrices (update, then predict); ``sig`` two sets of
@@ -136,6 +138,8 @@ class KernelState:
 @njit(cache=True)
 def _initialise(fs, P, acc, ring, featq, mats, z, complete, out):
     window_reset(ring, acc)
+    for i in range(3):
+        fs[F_GCOUNT + i] = 0.0
     fs[F_FCOUNT] = 0.0
     fs[F_FHEAD] = 0.0
     fs[F_S1] = 0.0
@@ -246,21 +250,31 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
     for _ in range(nsteps):
         _predict(x, P, cmd, cfg, mats, theta, work[W_SHARED:], smat[S_PRED:], sig)
 
+    gated = 0
     if n_avail > 0:
         wu = work[W_UPD:W_SHARED]
         mu = smat[S_UPD:S_PRED]
+        umask = mask
+        if cfg[C_GATE] > 0.0 or cfg[C_GATE + 1] > 0.0 or cfg[C_GATE + 2] > 0.0:
+            umask = work[18:21]
+            gated = innovation_gate(x, P, z, mask, mats[M_R], cfg[C_GATE:C_GATE + 3], cfg[C_GREL:C_GREL + 3],
+                                    fs[F_GCOUNT:F_GCOUNT + 3], umask, work[21:24], work[24:27])
         # UKF: the identity measurement makes the unscented update exact in closed form
         # (vids.estimate.ukf.identity_update; P - K S K^T as filterpy's UKF); KF: Joseph form
-        nis = identity_update(x, P, z, mask, mats[M_R], y, S, mu, wu, cfg[C_METHOD] != UKF_MLP)
+        nis = identity_update(x, P, z, umask, mats[M_R], y, S, mu, wu, cfg[C_METHOD] != UKF_MLP)
         rnorm2 = 0.0
         for i in range(3):
             r[i] = 0.0
+            if gated >> i & 1:  # gated: the innovation against the prediction, not used in the update
+                y[i] = work[21 + i]
+                S[i, i] = work[24 + i]
             out[O_R + i] = y[i]
             if mask[i] != 0.0:
                 r[i] = y[i]
                 rnorm2 += y[i] * y[i]
                 out[O_S + i] = S[i, i]
         out[O_NIS] = nis
+        out[O_GATED] = gated
         window_push(ring, acc, r)
         s1, s2 = window_stats(acc, cfg[C_W:C_W + 3], cfg[C_W + 3:C_W + 12])
         alarm = 1.0 if (abs(s1) > cfg[C_T1] and s2 > cfg[C_T2]) else 0.0
@@ -271,7 +285,8 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
         out[O_S2] = s2
         out[O_ALARM] = alarm
         lead = int(cfg[C_LEAD])
-        if cfg[C_METHOD] == UKF_MLP and cfg[C_ADAPT] != 0.0 and mask[2] != 0.0 and fs[F_FCOUNT] >= lead:
+        if (cfg[C_METHOD] == UKF_MLP and cfg[C_ADAPT] != 0.0 and mask[2] != 0.0 and gated == 0
+                and fs[F_FCOUNT] >= lead):
             past = featq[int(fs[F_FHEAD]) % lead]
             m = theta.shape[0]
             fs[F_BETA_T] *= cfg[C_B1]  # running beta1^t, beta2^t of Adam's bias correction
@@ -301,7 +316,7 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
             out[O_X + i] = x[i]
         cmd[i] = new_cmd[i]
     fs[F_T] = t
-    _push_features(fs, featq, cmd, z, n_avail == 3 and cmd_ok)
+    _push_features(fs, featq, cmd, z, n_avail == 3 and cmd_ok and gated == 0)
 
 
 @njit(cache=True)

@@ -14,9 +14,10 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
-from vids.detect.calibrate import FALSE_ALARM_RATE
+from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
 from vids.detect.cusum import GAMMA, W_R1, W_R2, WINDOW
 from vids.errors import InputError, SpecError
+from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
 from vids.model.features import Normaliser
@@ -35,13 +36,22 @@ RATE_TOLERANCE = 0.01
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Window CUSUM settings shared by both methods (:mod:`vids.detect.cusum`)."""
+    """Window CUSUM and calibration settings shared by both methods.
+
+    ``window``, ``w1`` (:math:`W_{r1}`), ``w2`` (:math:`W_{r2}`), ``gamma``: the
+    test (:mod:`vids.detect.cusum`; defaults are the paper's).  Calibration
+    (:mod:`vids.detect.calibrate`): ``false_alarms_per_hour`` is the target of
+    the default rule; a ``false_alarm_rate`` (per sample) replaces it when given;
+    ``calibration_data``: which attack-free samples (``"all"`` or ``"held_out"``).
+    """
 
     window: int = WINDOW
     w1: tuple = W_R1
     w2: tuple = W_R2
     gamma: float = GAMMA
-    false_alarm_rate: float = FALSE_ALARM_RATE
+    false_alarm_rate: float | None = None
+    false_alarms_per_hour: float = FALSE_ALARMS_PER_HOUR
+    calibration_data: str = "all"
 
 
 @dataclass(frozen=True)
@@ -59,6 +69,9 @@ class Model:
     """Fitted dynamics for both methods plus the detector (see :func:`vids.train`).
 
     Learned state (``theta`` etc.) is fixed; monitors adapt private copies.
+    ``profile`` names the settings profile it was trained with
+    (:mod:`vids.pipeline.profiles`); ``gating`` the innovation gate
+    (:mod:`vids.estimate.gating`, off in the paper profile).
     """
 
     sample_interval: float
@@ -74,6 +87,8 @@ class Model:
     points: MerwePoints = MerwePoints(3)
     max_gap: float = MAX_GAP_S
     training: Mapping = field(default_factory=dict)
+    gating: GatingConfig = GatingConfig()
+    profile: str = "paper"
 
     # -- thresholds -------------------------------------------------------------------------
     def threshold(self, method: str = DEFAULT_METHOD) -> float:
@@ -130,6 +145,8 @@ class Model:
         cfg[K.C_B1], cfg[K.C_B2], cfg[K.C_EPS] = self.adapt.beta1, self.adapt.beta2, self.adapt.eps
         cfg[K.C_PFLOOR], cfg[K.C_PCEIL] = P_FLOOR, P_CEILING
         cfg[K.C_LIMIT:K.C_LIMIT + 3] = STATE_LIMIT
+        cfg[K.C_GATE:K.C_GATE + 3] = self.gating.gates()
+        cfg[K.C_GREL:K.C_GREL + 3] = self.gating.release_steps(self.sample_interval)
         mats = np.stack([fit.process_noise, fit.measurement_noise, fit.initial_cov]).astype(np.float64)
         return cfg, np.ascontiguousarray(mats)
 
@@ -157,8 +174,11 @@ class Model:
         Returns
         -------
         pandas.DataFrame
-            ``t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis`` (+ ``attack``
-            when the trace has it); DESIGN.md "Verdicts".
+            ``t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis, gated`` (+
+            ``attack`` when the trace has it); DESIGN.md "Verdicts".  ``gated``
+            is a bitmask of the readings left out of the update by the
+            innovation gate (1 speed, 2 yaw_rate, 4 accel; always 0 with the
+            gate off); ``nis`` is over the readings used in the update.
         """
         from vids.trace import read_trace, validate_trace
 
@@ -211,6 +231,7 @@ def verdict_table(trace: pd.DataFrame, out: np.ndarray) -> pd.DataFrame:
         "r_yaw_rate": out[:, K.O_R + 1],
         "r_accel": out[:, K.O_R + 2],
         "nis": out[:, K.O_NIS],
+        "gated": out[:, K.O_GATED].astype(np.int8),
     }
     if "attack" in trace.columns:
         cols["attack"] = trace["attack"].to_numpy().astype(np.int8)

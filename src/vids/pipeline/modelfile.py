@@ -1,8 +1,12 @@
 """The model file: a zip holding ``header.json`` and ``arrays.npz``; never pickle.
 
 ``header.json`` (format ``vids-model``, :data:`FORMAT_VERSION`) carries every
-setting in words and numbers: vids version, default method and per-method
-thresholds ``t1``, ``gamma``, window, ``W_r1``, ``W_r2``, feature normalisation,
+setting in words and numbers: vids version, the settings profile, default
+method and per-method thresholds ``t1``, ``gamma``, window, ``W_r1``, ``W_r2``,
+the calibration target (``false_alarms_per_hour``, or ``false_alarm_rate`` per
+sample when that rule was used; the rule's inputs are in ``training``), the
+innovation gate (``gating``: ``gate`` in standard deviations, 0 = off,
+``release`` in seconds), feature normalisation,
 the trained sample rate and lead, training columns, adaptation parameters,
 sigma-point parameters, the yaw and physics fits, the training report, the
 shape of every array and the SHA-256 of ``arrays.npz``.  ``arrays.npz``
@@ -12,6 +16,10 @@ shape of every array and the SHA-256 of ``arrays.npz``.  ``arrays.npz``
 Loading verifies the checksum, the format version, every shape and that every
 number is finite; any problem is a :class:`vids.errors.ModelFileError` naming the
 file.  Writing is atomic (:func:`vids.trace.atomic_path`).
+
+Versions: 2 added ``profile``, ``false_alarms_per_hour``, ``calibration_data`` and ``gating``
+(``false_alarm_rate`` may be null).  Version-1 files still load: gating off,
+profile ``"custom"``, their per-sample calibration target kept.
 """
 
 from __future__ import annotations
@@ -27,7 +35,9 @@ from dataclasses import asdict
 import numpy as np
 
 from vids import __version__
+from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
 from vids.errors import ModelFileError
+from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
 from vids.model.features import FEATURES, Normaliser, lead_steps
@@ -38,7 +48,8 @@ from vids.pipeline.model import DetectorConfig, MethodFit, Model
 from vids.pipeline.registry import DEFAULT_METHOD, METHODS
 
 FORMAT = "vids-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 TRAINING_COLUMNS = ("t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel")
 _MATS = ("Q", "R", "P0")
 
@@ -77,6 +88,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "vids_version": __version__,
+        "profile": model.profile,
         "default_method": DEFAULT_METHOD,
         "methods": {name: {"threshold": fit.threshold, "adapt": bool(model.adapt.enabled and METHODS[name].adapts),
                            "description": METHODS[name].description}
@@ -98,6 +110,10 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "W_r2": np.asarray(d.w2, float).tolist(),
         "gamma": d.gamma,
         "false_alarm_rate": d.false_alarm_rate,
+        "false_alarms_per_hour": d.false_alarms_per_hour,
+        "calibration_data": d.calibration_data,
+        "gating": {"gate": model.gating.gates().tolist(),
+                   "release": model.gating.releases().tolist()},
         "adaptation": asdict(model.adapt),
         "sigma_points": {"alpha": model.points.alpha, "beta": model.points.beta, "kappa": model.points.kappa_},
         "yaw_model": asdict(model.yaw),
@@ -164,8 +180,9 @@ def load_model(path) -> Model:
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         _fail(src, "not a vids model file (wrong format tag)")
     version = header.get("format_version")
-    if version != FORMAT_VERSION:
-        _fail(src, f"model file format version {version!r}; this vids ({__version__}) reads version {FORMAT_VERSION}")
+    if isinstance(version, bool) or version not in READABLE_VERSIONS:
+        _fail(src, f"model file format version {version!r}; this vids ({__version__}) reads versions "
+                   f"{', '.join(map(str, READABLE_VERSIONS))}")
     if hashlib.sha256(blob).hexdigest() != header.get("arrays_sha256"):
         _fail(src, "arrays checksum mismatch (corrupt or altered file)")
     try:
@@ -218,7 +235,27 @@ def _build(src, header, arrays) -> Model:
     gamma = _number(src, header, "gamma")
     if gamma < 0:
         _fail(src, f"gamma must be >= 0, got {gamma}")
-    detector = DetectorConfig(window, tuple(w1), tuple(map(tuple, w2)), gamma, _number(src, header, "false_alarm_rate"))
+    v2 = header["format_version"] >= 2
+    rate = header.get("false_alarm_rate")
+    if rate is not None or not v2:
+        rate = _number(src, header, "false_alarm_rate")
+        if not 0.0 <= rate < 1.0:
+            _fail(src, f"false_alarm_rate must be in [0, 1), got {rate}")
+    per_hour = _number(src, header, "false_alarms_per_hour", positive=True) if v2 else FALSE_ALARMS_PER_HOUR
+    data = header["calibration_data"] if v2 else "held_out"
+    if data not in ("all", "held_out"):
+        _fail(src, f"calibration_data must be 'all' or 'held_out', got {data!r}")
+    detector = DetectorConfig(window, tuple(w1), tuple(map(tuple, w2)), gamma, rate, per_hour, data)
+    gating, profile = GatingConfig(), "custom"
+    if v2:
+        gh = header["gating"]
+        gate, release = _finite_vector(src, gh["gate"], 3, "gate"), _finite_vector(src, gh["release"], 3, "release")
+        if np.any(gate < 0) or np.any(release <= 0):
+            _fail(src, f"gating needs gates >= 0 and releases > 0, got {gh!r}")
+        gating = GatingConfig(tuple(gate.tolist()), tuple(release.tolist()))
+        profile = header["profile"]
+        if not isinstance(profile, str):
+            _fail(src, f"profile must be a name, got {profile!r}")
     methods = {}
     for name in METHODS:
         t1 = header["methods"][name]["threshold"]
@@ -236,4 +273,5 @@ def _build(src, header, arrays) -> Model:
     phys = PhysicsModel(*(_number(src, p, k) for k in ("throttle_gain", "brake_gain", "resistance_accel",
                                                       "travel_resistance")))
     return Model(dt, int(lead), arrays["mlp_theta"], hidden, nz, yaw, phys, methods, detector, adapt, points,
-                 _number(src, header, "max_gap", positive=True), dict(header.get("training") or {}))
+                 _number(src, header, "max_gap", positive=True), dict(header.get("training") or {}),
+                 gating=gating, profile=profile)

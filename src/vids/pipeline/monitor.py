@@ -22,9 +22,12 @@ from typing import Mapping, NamedTuple
 import numpy as np
 
 from vids.errors import InputError
+from vids.estimate.gating import gated_names
 from vids.pipeline import kernel as K
 
 _NAN = float("nan")
+#: gated bitmask -> channel names (precomputed: the step stays allocation-light)
+_GATED = tuple(gated_names(b) for b in range(8))
 
 
 class Residual(NamedTuple):
@@ -43,7 +46,9 @@ class Verdict(NamedTuple):
     was (re)initialised at this sample (first sample, time jump beyond
     ``max_gap``, or a non-finite state).  ``bridged``: predict-only steps
     inserted for missing samples before this one.  ``learning_rate``: the online
-    adaptation rate used (0 when off or skipped).
+    adaptation rate used (0 when off or skipped).  ``gated``: the readings the
+    innovation gate left out of this update (names; empty with the gate off,
+    :mod:`vids.estimate.gating`); their residuals are still reported.
     """
 
     t: float
@@ -56,6 +61,7 @@ class Verdict(NamedTuple):
     reset: bool
     bridged: int
     learning_rate: float
+    gated: tuple = ()
 
 
 def _value(sample: Mapping, name: str) -> float:
@@ -126,7 +132,8 @@ class Monitor:
         o = self._out.tolist()
         return Verdict(t, o[K.O_ALARM] != 0.0, o[K.O_S1], o[K.O_S2],
                        Residual(o[K.O_R], o[K.O_R + 1], o[K.O_R + 2]), o[K.O_NIS],
-                       o[K.O_MISSING] != 0.0, o[K.O_RESET] != 0.0, int(o[K.O_BRIDGED]), o[K.O_LR])
+                       o[K.O_MISSING] != 0.0, o[K.O_RESET] != 0.0, int(o[K.O_BRIDGED]), o[K.O_LR],
+                       _GATED[int(o[K.O_GATED])])
 
 
 def _toy_model():

@@ -12,9 +12,19 @@ Steps (paper "Data Preprocessing" and "Parameters", plus what the paper leaves o
 4. Noise: ``R`` from second differences, ``Q`` per method from one-step model
    errors (:mod:`vids.estimate.noise`); ``P0 = R``.
 5. Thresholds: each method's kernel runs over every attack-free segment (with its
-   default adaptation); ``s1``/``s2`` on the validation part (last 20 % of each
-   segment) calibrate ``t1`` for the target false-alarm rate
-   (:func:`vids.detect.calibrate.calibrate_threshold`).
+   default adaptation and gating); ``s1``/``s2`` after the first second of each
+   segment (``calibration_data="all"``, the default) or on its validation part
+   only (last 20 %, ``"held_out"``) calibrate ``t1`` for the target false alarms
+   per hour (default 1), or for a per-sample ``false_alarm_rate`` when one is
+   given (:mod:`vids.detect.calibrate`); the rule and its inputs go into
+   ``model.training["calibration"]``.  All the data, because the 1-per-hour
+   tail needs every excursion it can get: with 20 min of training driving the
+   held-out 4 min gave 9-24 false alarms per hour on new drives, all 20 min
+   none in 1.4 h; the residuals of the 141-weight MLP on its own training rows
+   are no smaller than on held-out rows (docs/performance.md).
+
+Settings come from a profile (:mod:`vids.pipeline.profiles`: ``"paper"``, the
+default, or ``"robust"``) with the keywords given to :func:`train` on top.
 """
 
 from __future__ import annotations
@@ -26,8 +36,9 @@ from dataclasses import fields, replace
 import numpy as np
 import pandas as pd
 
-from vids.detect.calibrate import calibrate_threshold
+from vids.detect.calibrate import calibrate
 from vids.errors import InputError, SpecError
+from vids.estimate.gating import GatingConfig
 from vids.estimate.noise import measurement_covariance, process_covariance
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
@@ -39,9 +50,12 @@ from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel
 from vids.pipeline import kernel as K
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace
+from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
 from vids.pipeline.registry import METHODS
 
 MIN_TRAIN_PAIRS = 200
+#: seconds at the start of each segment left out of the calibration (the filter settling from P0)
+WARMUP_S = 1.0
 #: keyword -> (config group, field) accepted by :func:`train`
 _KEYS = {
     "epochs": ("mlp", "max_epochs"), "max_epochs": ("mlp", "max_epochs"), "hidden": ("mlp", "hidden"),
@@ -49,6 +63,9 @@ _KEYS = {
     "patience": ("mlp", "patience"),
     "window": ("detector", "window"), "gamma": ("detector", "gamma"), "w1": ("detector", "w1"),
     "w2": ("detector", "w2"), "false_alarm_rate": ("detector", "false_alarm_rate"),
+    "false_alarms_per_hour": ("detector", "false_alarms_per_hour"),
+    "calibration_data": ("detector", "calibration_data"),
+    "gate": ("gating", "gate"), "gate_release": ("gating", "release"),
     "adapt": ("adapt", "enabled"), "adapt_learning_rate": ("adapt", "learning_rate"),
     "s_rate": ("adapt", "s_rate"), "grad_clip": ("adapt", "grad_clip"),
     "alpha": ("points", "alpha"), "beta": ("points", "beta"), "kappa": ("points", "kappa"),
@@ -57,7 +74,8 @@ _KEYS = {
 
 
 def _configs(config: dict):
-    groups = {"mlp": MlpConfig(), "detector": DetectorConfig(), "adapt": AdaptConfig(), "points": MerwePoints(3)}
+    groups = {"mlp": MlpConfig(), "detector": DetectorConfig(), "adapt": AdaptConfig(), "points": MerwePoints(3),
+              "gating": GatingConfig()}
     max_gap = MAX_GAP_S
     for key, value in config.items():
         if key not in _KEYS:
@@ -66,12 +84,26 @@ def _configs(config: dict):
         if group == "max_gap":
             max_gap = float(value)
         else:
-            groups[group] = replace(groups[group], **{name: value})
+            try:
+                groups[group] = replace(groups[group], **{name: value})
+            except (TypeError, ValueError) as exc:
+                raise SpecError(f"training option {key}: {exc}") from None
     d = groups["detector"]
-    if int(d.window) < 1:
-        raise SpecError(f"window must be at least 1 sample, got {d.window}")
-    if not 0.0 <= float(d.false_alarm_rate) < 1.0:
+    if int(d.window) < 2:
+        raise SpecError(f"window must be at least 2 samples (the variance s2 of one sample is 0, so "
+                        f"s2 > gamma t1 never holds), got {d.window}")
+    if d.false_alarm_rate is not None and not 0.0 <= float(d.false_alarm_rate) < 1.0:
         raise SpecError(f"false-alarm rate must be in [0, 1), got {d.false_alarm_rate}")
+    if d.calibration_data not in ("all", "held_out"):
+        raise SpecError(f"calibration_data must be 'all' or 'held_out', got {d.calibration_data!r}")
+    if not float(d.false_alarms_per_hour) > 0:
+        raise SpecError(f"false alarms per hour must be positive, got {d.false_alarms_per_hour}")
+    g = groups["gating"]
+    gates, release = g.gates(), g.releases()
+    if not np.all(gates >= 0):
+        raise SpecError(f"gate must be >= 0 standard deviations (0: off), got {g.gate}")
+    if not np.all(release > 0):
+        raise SpecError(f"gate_release must be positive (seconds), got {g.release}")
     if int(groups["mlp"].max_epochs) < 1:
         raise SpecError(f"epochs must be at least 1, got {groups['mlp'].max_epochs}")
     if not float(d.gamma) >= 0:
@@ -130,7 +162,7 @@ def _physics_errors(pairs: Pairs, throttle, brake, phys: PhysicsModel, dt: float
     return f[:, 2:5] - pred
 
 
-def train(traces, seed: int = 0, progress: bool = False, **config) -> Model:
+def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_PROFILE, **config) -> Model:
     """Fit a :class:`~vids.pipeline.model.Model` on attack-free driving.
 
     Parameters
@@ -141,18 +173,25 @@ def train(traces, seed: int = 0, progress: bool = False, **config) -> Model:
         Seeds the MLP's initial weights and minibatch order (deterministic).
     progress : bool
         Print progress to stderr.
+    profile : {"paper", "robust"}
+        Settings profile (:mod:`vids.pipeline.profiles`); ``config`` overrides it.
     **config
-        ``epochs``, ``hidden``, ``learning_rate``, ``batch_size``, ``patience``,
-        ``window``, ``gamma``, ``w1``, ``w2``, ``false_alarm_rate``, ``adapt``,
-        ``adapt_learning_rate``, ``s_rate``, ``grad_clip``, ``alpha``, ``beta``,
-        ``kappa``, ``max_gap``.
+        ``epochs``, ``hidden``, ``learning_rate``, ``batch_size``, ``patience``
+        (MLP); ``window``, ``gamma``, ``w1``, ``w2`` (window CUSUM);
+        ``false_alarms_per_hour`` (calibration target, default 1) or
+        ``false_alarm_rate`` (per sample, replaces it), ``calibration_data``
+        (``"all"`` attack-free samples, default, or ``"held_out"``); ``adapt``,
+        ``adapt_learning_rate``, ``s_rate``, ``grad_clip`` (online adaptation);
+        ``gate`` (innovation gate in standard deviations, 0 = off),
+        ``gate_release`` (seconds); ``alpha``, ``beta``, ``kappa`` (sigma
+        points); ``max_gap`` (seconds).
 
     Examples
     --------
     >>> import vids
     >>> model = vids.train(vids.simulate(duration=60.0, seed=1), epochs=5)  # doctest: +SKIP
     """
-    groups, max_gap = _configs(config)
+    groups, max_gap = _configs(profile_settings(profile, **config))
     mlp_cfg, det_cfg, adapt_cfg, points = groups["mlp"], groups["detector"], groups["adapt"], groups["points"]
     say = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else (lambda msg: None)
     loaded = _load(traces)
@@ -199,29 +238,40 @@ def train(traces, seed: int = 0, progress: bool = False, **config) -> Model:
     q_ukf = process_covariance(_learned_errors(tr1, fit.theta, fit.hidden, nz, yaw, dt, lead), R, dt, yaw.alpha)
     q_kf = process_covariance(_physics_errors(tr1, cm1[:, 0], cm1[:, 1], phys, dt), R, dt, 1.0)
     methods = {"ukf-mlp": MethodFit(q_ukf, R, R.copy(), np.inf), "kf-physics": MethodFit(q_kf, R, R.copy(), np.inf)}
-    model = Model(dt, lead, fit.theta, fit.hidden, nz, yaw, phys, methods, det_cfg, adapt_cfg, points, max_gap)
+    model = Model(dt, lead, fit.theta, fit.hidden, nz, yaw, phys, methods, det_cfg, adapt_cfg, points, max_gap,
+                  gating=groups["gating"], profile=str(profile))
 
-    thresholds, calib_n = {}, 0
+    thresholds, calibration = {}, {}
     for method in METHODS:
-        s1, s2 = _validation_stats(model, method, loaded, pairs, masks, dt)
-        calib_n = len(s1)
-        thresholds[method] = calibrate_threshold(s1, s2, det_cfg.gamma, det_cfg.false_alarm_rate)
-    say("calibrated thresholds t1 (false-alarm rate %g on %d held-out samples): %s" % (
-        det_cfg.false_alarm_rate, calib_n, ", ".join(f"{m} {t:.4g}" for m, t in thresholds.items())))
+        s1, s2 = _calibration_stats(model, method, loaded, pairs, masks, dt, det_cfg.calibration_data)
+        cal = calibrate(s1, s2, det_cfg.gamma, dt, det_cfg.false_alarms_per_hour, det_cfg.false_alarm_rate)
+        thresholds[method] = cal.threshold
+        calibration[method] = cal.to_dict()
+    calib_n = cal.samples
+    target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
+              else f"{det_cfg.false_alarms_per_hour:g} false alarm(s) per hour")
+    say("calibrated thresholds t1 (%s, on %d %s attack-free samples = %.1f min): %s" % (
+        target, calib_n, "held-out" if det_cfg.calibration_data == "held_out" else "", calib_n * dt / 60,
+        ", ".join(f"{m} {t:.4g}" for m, t in thresholds.items())))
     training = {
         "seed": int(seed), "samples": int(len(train_pairs.rows)), "validation_samples": int(len(val_pairs.rows)),
         "traces": [name for name, _ in loaded], "epochs_run": rep.epochs_run, "best_epoch": rep.best_epoch,
         "stopped_early": rep.stopped_early, "train_loss": rep.train_loss, "val_loss": rep.val_loss,
-        "train_seconds": rep.seconds, "calibration_samples": int(calib_n),
+        "train_seconds": rep.seconds, "calibration_samples": int(calib_n), "profile": str(profile),
+        "calibration": calibration,
         "mlp_config": {f.name: getattr(mlp_cfg, f.name) for f in fields(mlp_cfg)},
     }
     return replace(model.with_thresholds(**thresholds), training=training)
 
 
-def _validation_stats(model: Model, method: str, loaded, pairs, masks, dt):
-    """``s1``, ``s2`` on the validation rows, the kernel run over each attack-free segment."""
+def _calibration_stats(model: Model, method: str, loaded, pairs, masks, dt, data: str):
+    """``s1``, ``s2`` for the calibration, the kernel run over each attack-free segment.
+
+    ``data="all"``: every sample after the first :data:`WARMUP_S` of the segment;
+    ``"held_out"``: the validation rows (the segment's last 20 %) only."""
     cfg, mats = model.kernel_config(method, threshold=0.0)
-    s1s, s2s = [], []
+    warmup = max(int(round(WARMUP_S / dt)), model.detector.window)
+    s1s, s2s = [], []  # one piece per segment: excursions never run across segments
     for (name, tr), p, m in zip(loaded, pairs, masks):
         seg = segments(tr, dt)
         for s in np.unique(p.segment):
@@ -230,9 +280,11 @@ def _validation_stats(model: Model, method: str, loaded, pairs, masks, dt):
             if len(val_rows) == 0:
                 continue
             out = run_trace(model.new_state(), cfg, mats, tr.iloc[rows])
-            keep = rows >= val_rows.min()
+            keep = rows >= val_rows.min() if data == "held_out" else np.arange(len(rows)) >= warmup
+            if not keep.any():
+                continue
             s1s.append(out[keep, K.O_S1])
             s2s.append(out[keep, K.O_S2])
     if not s1s:
-        raise InputError("no held-out attack-free samples to calibrate the thresholds on")
-    return np.concatenate(s1s), np.concatenate(s2s)
+        raise InputError("no attack-free samples to calibrate the thresholds on")
+    return s1s, s2s

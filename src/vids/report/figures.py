@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vids.report.protocol import METHODS
+from vids.report.protocol import VARIANTS
 from vids.report.tables import LABEL
 
 
@@ -34,8 +34,8 @@ def _save(fig, path: Path) -> Path:
 
 def figure_residuals(examples: dict, attack: str, path: Path) -> Path:
     plt = _plt()
-    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
-    for col, method in enumerate(METHODS):
+    fig, axes = plt.subplots(3, len(VARIANTS), figsize=(6 * len(VARIANTS), 8), sharex=True, squeeze=False)
+    for col, method in enumerate(VARIANTS):
         trace, verdicts, t1, gamma = examples[(attack, method)]
         t = verdicts["t"].to_numpy(float)
         ax = axes[0, col]
@@ -46,9 +46,11 @@ def figure_residuals(examples: dict, attack: str, path: Path) -> Path:
         ax.set_title(f"{LABEL[method]} ({chr(97 + col)}1-{chr(97 + col)}3)")
         ax.legend(loc="upper left", fontsize=7)
         ax = axes[1, col]
-        ax.plot(t, verdicts["s2"], lw=1.0, color="C1", label="s2 (window spread)")
-        ax.axhline(gamma * t1, color="C3", ls="--", lw=0.8, label="t2 = γ t1")
-        ax.set_yscale("symlog", linthresh=max(gamma * t1, 1e-6))
+        ax.plot(t, np.maximum(verdicts["s2"].to_numpy(float), 1e-8), lw=1.0, color="C1",
+                label=f"s2 (window spread); t2 = {gamma:g} t1")
+        if gamma > 0:
+            ax.axhline(gamma * t1, color="C3", ls="--", lw=0.8)
+        ax.set_yscale("log")
         ax.legend(loc="upper left", fontsize=7)
         ax = axes[2, col]
         alarm = (np.abs(verdicts["s1"]) > t1) & (verdicts["s2"] > gamma * t1)
@@ -65,8 +67,8 @@ def figure_residuals(examples: dict, attack: str, path: Path) -> Path:
 
 def figure_rates(sweeps: dict, attack: str, path: Path) -> Path:
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    for ax, method in zip(axes, METHODS):
+    fig, axes = plt.subplots(1, len(VARIANTS), figsize=(5 * len(VARIANTS), 4), squeeze=False)
+    for ax, method in zip(axes[0], VARIANTS):
         d = sweeps[(attack, method)].to_dict()
         th = np.array(d["thresholds"])
         for key, lab in (("tp_rate", "TP"), ("fp_rate", "FP"), ("tn_rate", "TN"), ("fn_rate", "FN")):
@@ -84,8 +86,8 @@ def figure_rates(sweeps: dict, attack: str, path: Path) -> Path:
 
 def figure_f1(sweeps: dict, attack: str, path: Path) -> Path:
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for method in METHODS:
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for method in VARIANTS:
         sw = sweeps[(attack, method)]
         f1 = sw.f1
         line, = ax.plot(sw.thresholds, f1, label=LABEL[method])

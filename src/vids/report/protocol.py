@@ -23,6 +23,14 @@ ATTACKS = {
 }
 
 METHODS = ("kf-physics", "ukf-mlp")
+PROFILES = ("paper", "robust")
+#: what reproduce compares: (training profile, estimator); key "profile/method"
+VARIANTS = tuple(f"{p}/{m}" for p in PROFILES for m in METHODS)
+
+
+def split_variant(key: str) -> tuple[str, str]:
+    profile, method = key.split("/")
+    return profile, method
 PRESETS = ("urban", "suburban", "highway", "mixed")
 
 

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
-from vids.report.protocol import METHODS
+from vids.report.protocol import METHODS, VARIANTS
 
-LABEL = {"kf-physics": "KF (physics)", "ukf-mlp": "UKF + MLP"}
+LABEL = {
+    "kf-physics": "KF (physics)", "ukf-mlp": "UKF + MLP",
+    "paper/kf-physics": "KF, paper settings", "paper/ukf-mlp": "UKF + MLP, paper settings",
+    "robust/kf-physics": "KF, robust", "robust/ukf-mlp": "UKF + MLP, robust",
+}
 
 
 def _pct(v) -> str:
@@ -22,13 +26,13 @@ def _pm(s: dict) -> str:
 
 
 def attack_table(name: str, block: dict, paper: dict | None) -> str:
-    cols = [LABEL[m] for m in METHODS]
+    cols = [LABEL[v] for v in VARIANTS]
     if paper:
         cols += [f"paper: {LABEL[m]}" for m in METHODS]
     rows: list[tuple[str, list[str]]] = []
 
     def row(label, fn, paper_key=None, paper_fmt=_pct):
-        vals = [fn(block["methods"][m]) for m in METHODS]
+        vals = [fn(block["variants"][v]) for v in VARIANTS]
         if paper:
             vals += [paper_fmt(paper[m][paper_key]) if paper_key else "" for m in METHODS]
         rows.append((label, vals))
@@ -76,16 +80,20 @@ def results_markdown(results: dict) -> str:
         "Per-sample rates pooled over all drives of an attack; the optimal threshold is the "
         "F1-optimal t1 of a sweep on these test drives (as the paper did); the calibrated threshold "
         "comes from held-out attack-free training data, which is what a deployment can use.\n",
+        "Variants: *paper settings* is the paper's configuration (W_r1 = [1, 0.01, 0] on accel/yaw "
+        "rate/speed, gamma 0.04, online learning rate 1e-3, no gating); *robust* is vids's deployable "
+        "profile (innovation gating, speed residual weighted, tuned window and gamma; see "
+        "docs/results.md). Both estimators run under both profiles, so the comparison is like for like. "
         "The paper's own numbers (Table 3) exist only for the actuator attack.\n",
     ]
     for name, block in results["attacks"].items():
         parts.append(attack_table(name, block, results["paper"] if name.startswith("actuator") else None))
     parts.append("### Attack-free drives (calibrated thresholds)\n")
     parts.append("| Method | drives | hours | false alarms | per hour | per-sample FP rate |\n|---|---|---|---|---|---|\n")
-    for m in METHODS:
-        n = results["normal"][m]
+    for v in VARIANTS:
+        n = results["normal"][v]
         parts.append(
-            f"| {LABEL[m]} | {n['drives']} | {n['hours']:.2f} | {n['false_alarms']} | "
+            f"| {LABEL[v]} | {n['drives']} | {n['hours']:.2f} | {n['false_alarms']} | "
             f"{_num(n['false_alarms_per_hour'], 3)} | {_pct(n['fp_rate'])} |\n"
         )
     t = results["timing"]

@@ -39,6 +39,9 @@ from vids.simulate.sensors import measure
 from vids.trace import COMMANDS, MEASUREMENTS, validate_trace
 
 MAX_RATE_HZ = 1000.0
+#: the longest drive one call simulates (about 5.8 days at 20 Hz; ~2 GB as a table): longer
+#: requests are a SpecError, not an out-of-memory kill
+MAX_SAMPLES = 10_000_000
 
 _FEEL_CACHE: dict[VehicleParams, dict[str, list[float]]] = {}
 
@@ -67,6 +70,9 @@ def _check(duration: float, seed: int, rate_hz: float) -> None:
         raise SpecError(f"seed must be a non-negative integer, not {seed!r}")
     if duration * rate_hz < 2:
         raise SpecError(f"a drive needs at least 2 samples: duration {duration:g} s at {rate_hz:g} Hz is too short")
+    if duration * rate_hz > MAX_SAMPLES:
+        raise SpecError(f"duration {duration:g} s at {rate_hz:g} Hz is {duration * rate_hz:.3g} samples, over the "
+                        f"{MAX_SAMPLES:,} of one drive; simulate several shorter drives")
 
 
 class DriveSetup(NamedTuple):

@@ -169,10 +169,11 @@ def check_time(t: np.ndarray, source: str | None) -> None:
     dt = np.diff(t)
     if (dup := dt == 0).any():
         i = int(np.flatnonzero(dup)[0])
-        _fail(f"duplicated time {t[i + 1]!r} (same as row {i + 1})", source, "t", i + 2)
+        _fail(f"duplicated time {float(t[i + 1])!r} (same as row {i + 1})", source, "t", i + 2)
     if (back := dt < 0).any():
         i = int(np.flatnonzero(back)[0])
-        _fail(f"time goes backwards ({t[i]!r} -> {t[i + 1]!r}); t must be strictly increasing", source, "t", i + 2)
+        _fail(f"time goes backwards ({float(t[i])!r} -> {float(t[i + 1])!r}); t must be strictly increasing", source, "t",
+              i + 2)
     med = float(np.median(dt))
     if (short := dt < MIN_INTERVAL_FRACTION * med).any():
         i = int(np.flatnonzero(short)[0])

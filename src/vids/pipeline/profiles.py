@@ -1,0 +1,92 @@
+"""Settings profiles of :func:`vids.train`: ``paper`` (the default) and ``robust``.
+
+A profile is a named set of training keywords; keywords given to
+:func:`vids.train` override it.  The profile's name is stored in the model file.
+
+``paper`` -- the paper's settings, every one (Section "Parameters" and Table 2):
+  :math:`\\gamma = 0.04` (eq. 20); :math:`W_{r1} = [1, 0.01, 0]^T`,
+  :math:`W_{r2} = \\mathrm{diag}(1, 0.01, 0)` with the paper's weight 1 on the
+  acceleration residual, i.e. ``[0, 0.01, 1]`` over our ``[speed, yaw_rate,
+  accel]`` (:mod:`vids.detect.cusum`); online adaptation with Adam at the
+  training rate 1e-3 and the rate rule of eq. 14; no innovation gating.  What
+  the paper leaves open is vids's choice in both profiles: window ``N = 4``,
+  ``S_rate = 10``, the MLP's early stopping (epoch cap 1000 = the paper's), the
+  threshold calibration.
+
+``robust`` -- vids's deployable profile, tuned on the embedded simulator
+  (docs/performance.md, "Profiles"):
+
+  * innovation gating of speed and yaw rate at 6 standard deviations, 2.5 s
+    release (:mod:`vids.estimate.gating`): a DoS-zeroed speed reading is
+    predicted through instead of followed, so its residual lasts the whole
+    pulse and vanishes when it ends.  Acceleration is not gated: it jumps
+    legitimately (gear-shift torque interruptions, coming to a stop), and a
+    gated acceleration then locks the state onto the MLP's open-loop guess;
+  * :math:`W_{r1} = [0.5, 0.01, 1]` over ``[speed, yaw_rate, accel]``: the
+    speed residual counts (:math:`W_{r2}` as the paper).  A larger speed weight
+    catches more speed-DoS pulses at the calibrated threshold, a smaller one
+    serves the acceleration DoS (whose speed and acceleration residuals have
+    opposite signs and partly cancel in :math:`s_1`);
+  * window ``N = 2`` (0.1 s): less smearing of each pulse into the off phase;
+  * ``gamma = 0``: the variance test suppresses DoS alarms (a zeroed reading is
+    noise-free, a blocked actuator a steady offset);
+  * adaptation at 1e-4: at 1e-3 single-sample steps learn the attacks.
+
+Both calibrate ``t1`` for 1 false alarm per hour of attack-free driving
+(:mod:`vids.detect.calibrate`).
+
+Examples
+--------
+>>> sorted(PROFILES)
+['paper', 'robust']
+>>> PROFILES["paper"].settings["gamma"], PROFILES["paper"].settings["adapt_learning_rate"]
+(0.04, 0.001)
+>>> profile_settings("robust", gamma=0.01)["gamma"]
+0.01
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+from vids.detect.cusum import PAPER_GAMMA, W_R1, W_R2, WINDOW
+from vids.errors import SpecError
+
+DEFAULT_PROFILE = "paper"
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A named set of :func:`vids.train` keywords."""
+
+    name: str
+    description: str
+    settings: Mapping[str, object]
+
+
+PROFILES: dict[str, Profile] = {
+    "paper": Profile("paper", "the paper's settings: gamma 0.04, W_r1/W_r2 on accel and yaw rate, "
+                              "adaptation lr 1e-3, no gating", {
+                         "window": WINDOW, "gamma": PAPER_GAMMA, "w1": W_R1, "w2": W_R2,
+                         "adapt": True, "adapt_learning_rate": 1e-3, "gate": 0.0,
+                     }),
+    "robust": Profile("robust", "deployable: speed/yaw-rate innovation gating, speed residual weighted, "
+                                "window 2, gamma 0, adaptation lr 1e-4", {
+                          "window": 2, "gamma": 0.0, "w1": (0.5, 0.01, 1.0), "w2": W_R2,
+                          "adapt": True, "adapt_learning_rate": 1e-4, "gate": (6.0, 6.0, 0.0), "gate_release": 2.5,
+                      }),
+}
+
+
+def get_profile(name: str) -> Profile:
+    """The profile ``name``; a :class:`~vids.errors.SpecError` names the choices otherwise."""
+    try:
+        return PROFILES[name]
+    except (KeyError, TypeError):
+        raise SpecError(f"unknown profile {name!r}; choose one of {', '.join(PROFILES)}") from None
+
+
+def profile_settings(name: str, **overrides) -> dict:
+    """The profile's keywords with ``overrides`` on top."""
+    return {**get_profile(name).settings, **overrides}

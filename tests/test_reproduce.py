@@ -1,0 +1,61 @@
+"""`vids reproduce` end to end on a small protocol: files, schema, determinism."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from vids.report.protocol import ATTACKS, VARIANTS, Protocol
+from vids.report.reproduce import run_reproduce
+
+TINY = Protocol(train_duration=90.0, presets=("urban", "highway"), test_seeds=(1,), test_duration=45.0,
+                normal_seeds=(500,), normal_duration=60.0)
+
+
+def _strip_timing(results: dict) -> dict:
+    return {k: v for k, v in results.items() if k != "timing"}
+
+
+@pytest.fixture(scope="module")
+def tiny_results():
+    return run_reproduce(TINY, progress=lambda m: None)["results"]
+
+
+def test_results_cover_every_attack_and_variant(tiny_results):
+    assert set(tiny_results["attacks"]) == set(ATTACKS)
+    for block in tiny_results["attacks"].values():
+        assert set(block["variants"]) == set(VARIANTS)
+        for d in block["variants"].values():
+            assert d["schema"] == "vids.evaluation/1"
+            f1 = d["optimal"]["confusion"]["f1"]
+            assert f1 is not None and 0.0 <= f1 <= 1.0
+            # the optimal threshold is the best of the sweep, so it is at least the calibrated F1
+            cal = d["at_threshold"]["f1"] or 0.0
+            assert f1 >= cal - 1e-12
+            assert d["per_seed"]["optimal_f1"]["n"] == len(TINY.test_seeds)
+    assert set(tiny_results["normal"]) == set(VARIANTS)
+
+
+def test_deterministic_for_a_seed(tiny_results):
+    again = run_reproduce(TINY, progress=lambda m: None)["results"]
+    assert json.dumps(_strip_timing(again), sort_keys=True, default=str) == json.dumps(
+        _strip_timing(tiny_results), sort_keys=True, default=str)
+
+
+def test_cli_quick_writes_tables_json_and_figures(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "vids", "reproduce", "--quick", "-o", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "[" in proc.stderr  # progress lines
+    results = json.loads((out / "results.json").read_text())
+    md = (out / "results.md").read_text()
+    assert "Optimal threshold" in md and "0.8826" in md  # the paper's F1 beside ours
+    for name in ATTACKS:
+        for fig in ("fig2", "fig3", "fig4"):
+            png = out / f"{fig}_{name}.png"
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(results["figures"]) == 3 * len(ATTACKS)

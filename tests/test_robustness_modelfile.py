@@ -1,0 +1,387 @@
+"""Attacks on the model file: fuzzed bytes, edited headers, pickles and checksums.
+
+The contract (DESIGN.md, "Model file"; :mod:`vids.pipeline.modelfile`): loading a
+file that is not exactly a model vids wrote gives a :class:`ModelFileError` naming
+the file -- never another exception, and never a silently different model; no
+code in a model file is ever executed (no pickle); the arrays carry a SHA-256
+that loading verifies.
+
+Tests marked ``xfail(strict=True)`` document bugs in the detection core (the
+reason says which); they turn into failures the day the bug is fixed, so the mark
+is then removed.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import io
+import json
+import pickle
+import zipfile
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from _plant import drive, trained_model
+import vids
+from vids.errors import ModelFileError
+
+pytestmark = pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisWarning")  # big reprs of files
+FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+PROBE = drive(8.0, seed=4)  # a short trace to compare models by behaviour
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    """Bytes of a real saved model file, its parts, and the model's behaviour."""
+    path = tmp_path_factory.mktemp("mf") / "m.vids"
+    model = trained_model()
+    model.save(path)
+    with zipfile.ZipFile(path) as zf:
+        header = json.loads(zf.read("header.json"))
+        blob = zf.read("arrays.npz")
+    return path.read_bytes(), header, blob, behaviour(vids.load_model(path))
+
+
+def behaviour(model) -> dict:
+    """What a model does, to tell two models apart: thresholds, weights and verdicts of both methods."""
+    out = {"theta": model.theta.tobytes(), "dt": model.sample_interval, "max_gap": model.max_gap}
+    for method in ("ukf-mlp", "kf-physics"):
+        fit = model.methods[method]
+        out[method] = (fit.threshold, fit.process_noise.tobytes(), fit.measurement_noise.tobytes(),
+                       fit.initial_cov.tobytes(), model.gamma(method),
+                       model.detect(PROBE, method=method).to_numpy().tobytes())
+    return out
+
+
+def write_model(path, header: dict, blob: bytes, *, fix_checksum: bool = True) -> None:
+    """A consistently re-zipped model file (valid zip CRCs), as an editor or attacker would make it."""
+    header = dict(header)
+    if fix_checksum:
+        header["arrays_sha256"] = hashlib.sha256(blob).hexdigest()
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("header.json", json.dumps(header))
+        zf.writestr("arrays.npz", blob)
+
+
+def npz(arrays: dict) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def arrays_of(blob: bytes) -> dict:
+    with np.load(io.BytesIO(blob), allow_pickle=False) as f:
+        return {k: np.array(f[k]) for k in f.files}
+
+
+def load_or_error(path):
+    """The loaded model, or None for a ModelFileError that names the file; anything else propagates."""
+    try:
+        return vids.load_model(path)
+    except ModelFileError as exc:
+        assert str(path) in str(exc) and "\n" not in str(exc)
+        return None
+
+
+# -- fuzz: random damage to a real file ---------------------------------------------------------------------
+
+damage = st.one_of(
+    st.tuples(st.just("flip"), st.integers(0, 10**9), st.integers(0, 7)),
+    st.tuples(st.just("byte"), st.integers(0, 10**9), st.integers(0, 255)),
+    st.tuples(st.just("cut"), st.integers(0, 10**9), st.just(0)),
+)
+
+
+def damaged(raw: bytes, how) -> bytes:
+    kind, pos, arg = how
+    b = bytearray(raw)
+    i = pos % len(b)
+    if kind == "flip":
+        b[i] ^= 1 << arg
+    elif kind == "byte":
+        b[i] = arg
+    else:
+        b = b[:i]
+    return bytes(b)
+
+
+@pytest.mark.xfail(strict=True, reason="core bug: load_model lets zlib.error (damaged deflate data) and "
+                                       "NotImplementedError (damaged compression field) escape; see report")
+@FUZZ
+@given(st.lists(damage, min_size=1, max_size=3))
+def test_fuzzed_model_file_is_rejected_or_identical(saved, tmp_path_factory, hows):
+    raw, _, _, ref = saved
+    for how in hows:
+        raw = damaged(raw, how)
+    path = tmp_path_factory.mktemp("fz") / "m.vids"
+    path.write_bytes(raw)
+    model = load_or_error(path)
+    assert model is None or behaviour(model) == ref  # never a silently different model
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.integers(0, 10**9))
+def test_truncated_model_file_is_always_rejected(saved, tmp_path_factory, cut):
+    raw = saved[0]
+    path = tmp_path_factory.mktemp("cut") / "m.vids"
+    path.write_bytes(raw[: cut % len(raw)])
+    assert load_or_error(path) is None
+
+
+@pytest.mark.parametrize("what", [
+    pytest.param("deflate", marks=pytest.mark.xfail(strict=True, reason="core bug: zlib.error escapes load_model")),
+    pytest.param("method", marks=pytest.mark.xfail(strict=True, reason="core bug: NotImplementedError escapes")),
+    pytest.param("encrypted", marks=pytest.mark.xfail(strict=True, reason="core bug: RuntimeError escapes")),
+    "crc",
+])
+def test_damaged_zip_members_are_model_file_errors(saved, tmp_path, what):
+    raw = bytearray(saved[0])
+    with zipfile.ZipFile(io.BytesIO(bytes(raw))) as zf:
+        info = zf.getinfo("arrays.npz")
+    local = info.header_offset
+    name_len = int.from_bytes(raw[local + 26:local + 28], "little")
+    extra_len = int.from_bytes(raw[local + 28:local + 30], "little")
+    data = local + 30 + name_len + extra_len
+    if what == "deflate":
+        raw[data] ^= 0xFF  # the first byte of the compressed stream: an invalid block type
+    elif what == "method":
+        raw[local + 8] = 99  # compression method 99 (AES) in the local header
+    elif what == "encrypted":
+        raw[local + 6] |= 1  # "encrypted" flag bit in the local header ...
+        cd = raw.rfind(b"PK\x01\x02")  # ... and in the central directory (arrays.npz is the last entry)
+        raw[cd + 8] |= 1
+    else:  # the CRC-32 that reading checks: the central directory's (the local header's copy is ignored)
+        cd = raw.rfind(b"PK\x01\x02")
+        raw[cd + 16] ^= 0xFF
+    path = tmp_path / "m.vids"
+    path.write_bytes(bytes(raw))
+    assert load_or_error(path) is None
+
+
+# -- consistently edited files ----------------------------------------------------------------------------------
+
+def _paths(obj, prefix=()):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield prefix + (k,)
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield prefix + (i,)
+            yield from _paths(v, prefix + (i,))
+
+
+def _kind(v) -> str:
+    if isinstance(v, bool):
+        return "bool"
+    if isinstance(v, (int, float)):
+        return "number"
+    return type(v).__name__
+
+
+WRONG_TYPES = [None, True, "1", "x", [], [1.0, 2.0], {}, {"a": 1}]
+
+
+@pytest.mark.xfail(strict=True, reason="core bug: _build accepts wrongly typed header values (\"1\" or true for "
+                                       "a number, any value for adaptation.enabled, true for window); see report")
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.data())
+def test_wrongly_typed_header_field_is_rejected_or_harmless(saved, tmp_path_factory, data):
+    _, header, blob, ref = saved
+    paths = sorted(_paths(header), key=repr)
+    path = data.draw(st.sampled_from(paths))
+    h = copy.deepcopy(header)
+    parent = h
+    for k in path[:-1]:
+        parent = parent[k]
+    old = parent[path[-1]]
+    new = data.draw(st.sampled_from([v for v in WRONG_TYPES if _kind(v) != _kind(old)] + ["<delete>"]))
+    if new == "<delete>":
+        if isinstance(parent, list):
+            parent.pop(path[-1])
+        else:
+            del parent[path[-1]]
+    else:
+        parent[path[-1]] = new
+    p = tmp_path_factory.mktemp("ed") / "m.vids"
+    write_model(p, h, blob, fix_checksum=False)
+    model = load_or_error(p)
+    assert model is None or behaviour(model) == ref
+
+
+def _edit(header, dotted: str, value):
+    h = copy.deepcopy(header)
+    keys = dotted.split(".")
+    parent = h
+    for k in keys[:-1]:
+        parent = parent[int(k) if isinstance(parent, list) else k]
+    parent[keys[-1]] = value
+    return h
+
+
+@pytest.mark.parametrize("field,value,words", [
+    ("format_version", 99, "format version"),
+    ("format_version", 0, "format version"),
+    ("format_version", "2", "format version"),
+    ("format_version", None, "format version"),
+    ("format", "onnx", "wrong format tag"),
+    ("arrays_sha256", "0" * 64, "checksum"),
+    ("mlp.hidden", 19, "shape"),
+    ("window", 0, "window"),
+    ("gamma", -0.1, "gamma"),
+    ("sample_interval", 0.0, "sample_interval"),
+    ("max_gap", -1.0, "max_gap"),
+    ("normalisation.input_scale", [1.0, 1.0, 0.0, 1.0, 1.0], "normalisation"),
+    ("W_r2", [[1.0, 0.0], [0.0, 1.0]], "W_r2"),
+    pytest.param("training_columns", ["t", "throttle", "brake", "steer", "speed", "yaw_rate", "lateral_accel"],
+                 "column", marks=pytest.mark.xfail(strict=True, reason="core bug: training_columns never checked")),
+    pytest.param("features", ["a", "b", "c", "d", "e"], "feature",
+                 marks=pytest.mark.xfail(strict=True, reason="core bug: features never checked")),
+    pytest.param("mlp.activation", "tanh", "activation",
+                 marks=pytest.mark.xfail(strict=True, reason="core bug: activation never checked (loads as relu)")),
+    pytest.param("mlp.layers", [5, 64, 1], "layers",
+                 marks=pytest.mark.xfail(strict=True, reason="core bug: layers not checked against hidden")),
+    pytest.param("sample_rate_hz", 10.0, "sample", marks=pytest.mark.xfail(
+        strict=True, reason="core bug: sample_rate_hz not checked against sample_interval")),
+    pytest.param("sample_interval", 0.03, "sample", marks=pytest.mark.xfail(
+        strict=True, reason="core bug: InputError from lead_steps escapes instead of ModelFileError")),
+    pytest.param("adaptation.beta1", -1.0, "beta1", marks=pytest.mark.xfail(
+        strict=True, reason="core bug: adaptation ranges unchecked (detect then raises ZeroDivisionError)")),
+    pytest.param("adaptation.eps", 0.0, "eps", marks=pytest.mark.xfail(
+        strict=True, reason="core bug: adaptation ranges unchecked (detect then raises ZeroDivisionError)")),
+    pytest.param("sigma_points.alpha", 1e-308, "alpha", marks=pytest.mark.xfail(
+        strict=True, reason="core bug: sigma-point ranges unchecked (detect then raises ZeroDivisionError)")),
+    pytest.param("window", 2**70, "window", marks=pytest.mark.xfail(
+        strict=True, reason="core bug: no upper bound on window (detect then raises ValueError)")),
+])
+def test_edited_header_is_a_model_file_error(saved, tmp_path, field, value, words):
+    _, header, blob, _ = saved
+    path = tmp_path / "m.vids"
+    write_model(path, _edit(header, field, value), blob, fix_checksum=field != "arrays_sha256")
+    with pytest.raises(ModelFileError, match=words) as err:
+        vids.load_model(path)
+    assert str(path) in str(err.value)
+
+
+def test_other_files_posing_as_models(saved, tmp_path):
+    _, header, blob, _ = saved
+    cases = {
+        "npz.vids": blob,  # an .npz is a zip too, but has no header
+        "empty-zip.vids": _zip({}),
+        "list-header.vids": _zip({"header.json": b"[1, 2]", "arrays.npz": blob}),
+        "binary-header.vids": _zip({"header.json": b"\xff\xfe\x00", "arrays.npz": blob}),
+        "no-arrays.vids": _zip({"header.json": json.dumps(header).encode()}),
+        "arrays-not-npz.vids": _zip({"header.json": json.dumps(
+            {**header, "arrays_sha256": hashlib.sha256(b"hello").hexdigest()}).encode(), "arrays.npz": b"hello"}),
+    }
+    for name, content in cases.items():
+        p = tmp_path / name
+        p.write_bytes(content)
+        assert load_or_error(p) is None, name
+    assert load_or_error(tmp_path) is None  # a directory
+
+
+def _zip(members: dict) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for k, v in members.items():
+            zf.writestr(k, v)
+    return buf.getvalue()
+
+
+@pytest.mark.xfail(strict=True, reason="core bug: members are read whole with no size limit (a zip bomb "
+                                       "exhausts memory); see report")
+def test_oversized_member_is_refused_before_reading(saved, tmp_path):
+    _, header, blob, _ = saved
+    text = json.dumps(header)
+    padded = text[:-1] + " " * (40 << 20) + "}"  # valid JSON, 40 MiB, compresses to ~40 kB
+    path = tmp_path / "m.vids"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("header.json", padded)
+        zf.writestr("arrays.npz", blob)
+    assert path.stat().st_size < 1 << 20
+    with pytest.raises(ModelFileError, match="large"):
+        vids.load_model(path)
+
+
+# -- security: no pickle, verified checksum ------------------------------------------------------------------
+
+class _Payload:
+    """Unpickling this runs code: it creates the file ``marker``."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_pickled_object_array_is_rejected_and_never_run(saved, tmp_path):
+    _, header, blob, _ = saved
+    marker = tmp_path / "pwned"
+    arrays = arrays_of(blob)
+    evil = np.empty(1, dtype=object)
+    evil[0] = _Payload(marker)
+    arrays["mlp_theta"] = evil
+    evil_blob = npz(arrays)
+    assert b"pwned" in evil_blob  # the payload really is in the file
+    path = tmp_path / "m.vids"
+    write_model(path, header, evil_blob)  # a consistent checksum: only the loader's own rule can stop it
+    with pytest.raises(ModelFileError):
+        vids.load_model(path)
+    assert not marker.exists()
+    np.load(io.BytesIO(evil_blob), allow_pickle=True)["mlp_theta"]  # what would have happened with pickle ...
+    assert marker.exists()  # ... the payload runs
+
+
+def test_loading_never_unpickles(saved, tmp_path, monkeypatch):
+    raw = saved[0]
+    path = tmp_path / "m.vids"
+    path.write_bytes(raw)
+    calls = []
+    real_load = np.load
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs.get("allow_pickle", False))
+        return real_load(*args, **kwargs)
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("pickle used while loading a model")
+
+    monkeypatch.setattr(np, "load", spy)
+    monkeypatch.setattr(pickle, "load", forbidden)
+    monkeypatch.setattr(pickle, "loads", forbidden)
+    monkeypatch.setattr(pickle, "Unpickler", forbidden)
+    vids.load_model(path)
+    assert calls and not any(calls)  # np.load called, always with allow_pickle=False
+
+
+def test_checksum_covers_every_array_byte(saved, tmp_path):
+    _, header, blob, _ = saved
+    assert header["arrays_sha256"] == hashlib.sha256(blob).hexdigest()
+    arrays = arrays_of(blob)
+    for name in sorted(arrays):
+        changed = {k: v.copy() for k, v in arrays.items()}
+        flat = changed[name].reshape(-1).view(np.uint8)
+        flat[len(flat) // 2] ^= 1  # one bit of one number
+        path = tmp_path / f"{name}.vids"
+        write_model(path, header, npz(changed), fix_checksum=False)  # a valid zip and a valid npz
+        with pytest.raises(ModelFileError, match="checksum"):
+            vids.load_model(path)
+
+
+def test_arrays_with_the_wrong_dtype_or_shape_are_rejected(saved, tmp_path):
+    _, header, blob, _ = saved
+    arrays = arrays_of(blob)
+    for name, bad in (("mlp_theta", arrays["mlp_theta"].astype(np.float32)),
+                      ("ukf_mlp_Q", np.eye(4)),
+                      ("kf_physics_R", np.full((3, 3), np.nan)),
+                      ("extra", np.zeros(3))):
+        changed = {**arrays, name: bad}
+        path = tmp_path / f"{name}.vids"
+        write_model(path, header, npz(changed))
+        assert load_or_error(path) is None, name
