@@ -39,13 +39,15 @@ def main() -> None:
     traces = drives(args.samples / 20.0)
     n = sum(len(t) for t in traces)
     train(traces[:1], seed=0, epochs=2)  # compile
-    t0 = time.perf_counter()
-    model = train(traces, seed=0)
-    full = time.perf_counter() - t0
-    tr = model.training
-    print(f"vids.train on {n} samples ({tr['samples']} train / {tr['validation_samples']} validation pairs): "
-          f"{full:.2f} s; MLP {tr['epochs_run']} epochs (best {tr['best_epoch']}, "
-          f"{'early stop' if tr['stopped_early'] else 'cap'}) {tr['train_seconds']:.2f} s")
+    for profile in ("paper", "robust"):
+        t0 = time.perf_counter()
+        model = train(traces, seed=0, profile=profile)
+        full = time.perf_counter() - t0
+        tr = model.training
+        print(f"vids.train (profile {profile}) on {n} samples ({tr['samples']} train / {tr['validation_samples']} "
+              f"validation pairs): {full:.2f} s; MLP {tr['epochs_run']} epochs (best {tr['best_epoch']}, "
+              f"{'early stop' if tr['stopped_early'] else 'cap'}) {tr['train_seconds']:.2f} s; calibration on "
+              f"{tr['calibration_samples']} samples: t1 " + ", ".join(f"{m} {model.threshold(m):.3g}" for m in model.methods))
 
     pairs = [supervised_pairs(t, 0.05, 1) for t in traces]
     x = np.concatenate([p.inputs for p in pairs])

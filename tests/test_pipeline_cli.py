@@ -72,11 +72,11 @@ def test_train_profile_robust(files, capsys, tmp_path):
     out_model = tmp_path / "robust.vids"
     assert main(["train", *paths, "-o", str(out_model), "--epochs", "20", "--profile", "robust"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("profile robust:") and "1 false alarm(s)/h" in out and "gate 6 sigma on speed, yaw_rate" in out
+    assert out.startswith("profile robust:") and "1 false alarm(s)/h" in out and "gate 8 sigma on speed, yaw_rate" in out
     from vids.pipeline.modelfile import load_model
 
     m = load_model(out_model)
-    assert m.profile == "robust" and m.gating.gates().tolist() == [6.0, 6.0, 0.0] and m.detector.gamma == 0.0
+    assert m.profile == "robust" and m.gating.gates().tolist() == [8.0, 8.0, 0.0] and m.detector.gamma == 0.0
     with pytest.raises(SystemExit) as exc:
         main(["train", *paths, "-o", str(out_model), "--profile", "fast"])
     assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err

@@ -30,7 +30,7 @@ def test_robust_profile_settings():
     d = model.detector
     assert model.profile == "robust" and d.gamma == 0.0 and d.window == 2 and tuple(d.w1) == (0.5, 0.01, 1.0)
     assert model.adapt.learning_rate == 1e-4
-    assert model.gating.gates().tolist() == [6.0, 6.0, 0.0] and model.gating.releases().tolist() == [2.5] * 3
+    assert model.gating.gates().tolist() == [8.0, 8.0, 0.0] and model.gating.releases().tolist() == [2.5] * 3
     assert set(PROFILES["robust"].settings) <= set(vids.pipeline.training._KEYS)
 
 

@@ -15,8 +15,14 @@ TINY = Protocol(train_duration=90.0, presets=("urban", "highway"), test_seeds=(1
                 normal_seeds=(500,), normal_duration=60.0)
 
 
-def _strip_timing(results: dict) -> dict:
-    return {k: v for k, v in results.items() if k != "timing"}
+def _strip_timing(obj):
+    """Drop wall-clock fields (they differ between runs); everything else must be identical."""
+    if isinstance(obj, dict):
+        return {k: _strip_timing(v) for k, v in obj.items()
+                if k != "timing" and not k.endswith("seconds")}
+    if isinstance(obj, list):
+        return [_strip_timing(v) for v in obj]
+    return obj
 
 
 @pytest.fixture(scope="module")

@@ -246,7 +246,8 @@ def test_fuzzed_real_csv_is_rejected_or_a_valid_trace(tmp_path_factory, real_csv
         assert "\n" not in str(exc) and str(p) in str(exc)
         return
     vids.validate_trace(tr)  # whatever is accepted is a valid trace ...
-    assert tr["t"].is_monotonic_increasing and set(tr["attack"].unique()) <= {0, 1}
+    assert tr["t"].is_monotonic_increasing
+    assert "attack" not in tr.columns or set(tr["attack"].unique()) <= {0, 1}  # (a flip may rename the column)
 
 
 def test_edited_can_mappings_parse_or_are_one_input_error():

@@ -24,6 +24,7 @@ from hypothesis import strategies as st
 
 from _plant import SIGMA, drive, trained_model
 import vids
+from vids.pipeline import kernel as K
 
 READINGS = ("speed", "yaw_rate", "accel")
 COMMANDS = ("throttle", "brake", "steer")
@@ -35,9 +36,12 @@ def _spd(P) -> bool:
     return bool(np.isfinite(P).all() and np.array_equal(P, P.T) and np.linalg.eigvalsh(P).min() > 0.0)
 
 
-def _healthy(mon) -> None:
-    assert np.isfinite(mon.state).all()
-    assert _spd(mon._state.P)  # the kernel's covariance (KernelState.P): see docs/robustness.md
+def _healthy(mon, initialised_only: bool = False) -> None:
+    """Finite state, SPD covariance, finite weights; ``initialised_only``: the state is checked only
+    while the filter holds one (see :func:`test_initialising_on_an_absurd_reading_keeps_the_state_finite`)."""
+    if not initialised_only or mon._state.fs[K.F_INIT] != 0.0:
+        assert np.isfinite(mon.state).all()
+        assert _spd(mon._state.P)  # the kernel's covariance (KernelState.P): see docs/robustness.md
     assert np.isfinite(mon.weights).all()
 
 
@@ -169,12 +173,32 @@ def test_no_input_makes_the_filter_state_non_finite(samples, method, profile):
     for th, br, st_, sp, yr, ac, dt in samples:
         t += dt
         v = mon.step({"t": t, "throttle": th, "brake": br, "steer": st_, "speed": sp, "yaw_rate": yr, "accel": ac})
-        _healthy(mon)
-        assert isinstance(v.alarm, bool)
+        _healthy(mon, initialised_only=True)
+        assert isinstance(v.alarm, bool) and math.isfinite(v.s1)
     after = [mon.step({**r, "t": t + 0.05 * (i + 1)}) for i, r in enumerate(ROWS[30:130])]
     _healthy(mon)
     r = np.array([a.residual.accel for a in after[40:]])
     assert np.isfinite(r).all() and np.std(r) < 0.3  # and the filter recovers
+
+
+@pytest.mark.xfail(strict=True, reason="core bug: the filter initialises on the readings unclamped; an absurd "
+                                       "one (yaw rate 5.8e169) overflows the next prediction and leaves the state "
+                                       "NaN until a complete sample re-initialises it; see report")
+def test_initialising_on_an_absurd_reading_keeps_the_state_finite():
+    method = "ukf-mlp"  # the KF clamps on its next step and happens to survive
+    """Found by test_no_input_makes_the_filter_state_non_finite (its shrunk example)."""
+    mon = trained_model(profile="robust").monitor(method=method)
+    for r in ROWS[:30]:
+        mon.step(r)
+    t = ROWS[29]["t"]
+    for th, br, st_, sp, yr, ac, dt in [(None, -5.26e16, None, None, None, -50.0, 0.0),
+                                         (4.58e16, None, 0.0, 1.09e41, None, 0.0, 0.0),
+                                         (0.0, -6.39e16, None, 0.0, 5.797402038722525e169, 0.0, 0.0),
+                                         (1.0, 0.0, -3.62e16, 0.0, 0.0, None, 1.0)]:
+        t += dt
+        mon.step({"t": t, "throttle": th, "brake": br, "steer": st_, "speed": sp, "yaw_rate": yr, "accel": ac})
+    assert np.isfinite(mon.state).all() and np.isfinite(mon._state.P).all()
+    assert np.all(np.abs(mon.state) <= np.array([150.0, 10.0, 50.0]))  # the kernel's physical bounds
 
 
 @pytest.mark.xfail(strict=True, reason="core bug: an absurd but finite reading (|accel| >= ~1e154) overflows the "

@@ -29,7 +29,7 @@ def register(subparsers, name: str) -> None:
                    help="t2 = gamma * t1 (paper profile 0.04, robust 0: variance test off)")
     p.add_argument("--gate", type=float, default=None, metavar="SIGMAS",
                    help="innovation gate in standard deviations for every reading, 0 = off (paper profile: off; "
-                        "robust: 6 on speed and yaw rate, acceleration not gated)")
+                        "robust: 8 on speed and yaw rate, acceleration not gated)")
     p.set_defaults(func=run)
 
 

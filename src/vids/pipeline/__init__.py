@@ -9,9 +9,10 @@ import vids.model._cache  # noqa: F401  (drop stale cross-module numba caches fi
 
 from vids.pipeline.model import DetectorConfig, MethodFit, Model
 from vids.pipeline.monitor import Monitor, Residual, Verdict
+from vids.pipeline.profiles import DEFAULT_PROFILE, PROFILES
 from vids.pipeline.registry import METHODS, get_method
 
-__all__ = ["METHODS", "DetectorConfig", "MethodFit", "Model", "Monitor", "Residual", "Verdict", "get_method",
+__all__ = ["DEFAULT_PROFILE", "METHODS", "PROFILES", "DetectorConfig", "MethodFit", "Model", "Monitor", "Residual", "Verdict", "get_method",
            "load_model", "train"]
 
 

@@ -16,10 +16,17 @@ One step at time ``t`` with commands and readings:
    the adaptation history are emptied, ``reset`` is set (a sample without all
    three readings cannot initialise; the next one tries again).
 2. Otherwise ``round(gap / dt)`` predictions with the previous sample's commands
-   (held across missing samples; ``bridged`` counts the extra ones), then an
-   update with the readings that are present (finite; UKF: the exact closed
-   form for the identity measurement, :func:`vids.estimate.ukf.identity_update`;
-   KF: Joseph form).  No reading present:
+   (held across missing samples; ``bridged`` counts the extra ones), then
+   innovation gating when a gate is set (:func:`vids.estimate.gating.innovation_gate`:
+   a present reading more than ``gate`` standard deviations from the
+   prediction is left out of this update, for up to ``gate_release`` samples
+   in a row; ``gated`` is the bitmask; gate 0 skips this step entirely), then
+   an update with the readings that are present and not gated (finite; UKF:
+   the exact closed form for the identity measurement,
+   :func:`vids.estimate.ukf.identity_update`; KF: Joseph form).  A gated
+   reading's innovation (against the prediction) is still reported and enters
+   the window; a sample with a gated reading is neither adapted on nor used as
+   an adaptation input.  No reading present:
    predict only; the window is not advanced; ``missing`` is set (also when only
    some readings or commands are missing; missing commands are held).
 3. The innovation (absent components as 0) enters the window; ``s1``, ``s2`` and

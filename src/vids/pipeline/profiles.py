@@ -16,7 +16,7 @@ A profile is a named set of training keywords; keywords given to
 ``robust`` -- vids's deployable profile, tuned on the embedded simulator
   (docs/performance.md, "Profiles"):
 
-  * innovation gating of speed and yaw rate at 6 standard deviations, 2.5 s
+  * innovation gating of speed and yaw rate at 8 standard deviations, 2.5 s
     release (:mod:`vids.estimate.gating`): a DoS-zeroed speed reading is
     predicted through instead of followed, so its residual lasts the whole
     pulse and vanishes when it ends.  Acceleration is not gated: it jumps
@@ -74,7 +74,7 @@ PROFILES: dict[str, Profile] = {
     "robust": Profile("robust", "deployable: speed/yaw-rate innovation gating, speed residual weighted, "
                                 "window 2, gamma 0, adaptation lr 1e-4", {
                           "window": 2, "gamma": 0.0, "w1": (0.5, 0.01, 1.0), "w2": W_R2,
-                          "adapt": True, "adapt_learning_rate": 1e-4, "gate": (6.0, 6.0, 0.0), "gate_release": 2.5,
+                          "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                       }),
 }
 

@@ -250,8 +250,8 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
               else f"{det_cfg.false_alarms_per_hour:g} false alarm(s) per hour")
-    say("calibrated thresholds t1 (%s, on %d %s attack-free samples = %.1f min): %s" % (
-        target, calib_n, "held-out" if det_cfg.calibration_data == "held_out" else "", calib_n * dt / 60,
+    say("calibrated thresholds t1 (%s, on %d %sattack-free samples = %.1f min): %s" % (
+        target, calib_n, "held-out " if det_cfg.calibration_data == "held_out" else "", calib_n * dt / 60,
         ", ".join(f"{m} {t:.4g}" for m, t in thresholds.items())))
     training = {
         "seed": int(seed), "samples": int(len(train_pairs.rows)), "validation_samples": int(len(val_pairs.rows)),
