@@ -40,7 +40,7 @@ def test_train_then_detect(files, capsys):
         assert line.startswith("samples 1200, alarms") and "f1" in line and "tp_rate" in line
         v = pd.read_csv(verdicts)
         assert list(v.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
-                                   "attack"]
+                                   "missing", "reset", "bridged", "attack"]
         assert len(v) == 1200
     verdicts = d / "v.parquet"
     assert main(["detect", "--model", model, attacked, "-o", str(verdicts), "--no-adapt", "--threshold", "1e9"]) == 0

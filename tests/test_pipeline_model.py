@@ -33,6 +33,8 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
         "r_speed": [v.residual.speed for v in stream], "r_yaw_rate": [v.residual.yaw_rate for v in stream],
         "r_accel": [v.residual.accel for v in stream], "nis": [v.nis for v in stream],
         "gated": [sum(GATE_BITS[n] for n in v.gated) for v in stream],
+        "missing": [int(v.missing) for v in stream], "reset": [int(v.reset) for v in stream],
+        "bridged": [v.bridged for v in stream],
     })
     for col in got.columns:
         a, b = batch[col].to_numpy(dtype=float), got[col].to_numpy(dtype=float)
@@ -41,7 +43,7 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
     assert any(v.bridged == 2 for v in stream)
     assert (batch["gated"].sum() > 0) == (profile == "robust")
     assert list(batch.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
-                                   "attack"]
+                                   "missing", "reset", "bridged", "attack"]
 
 
 def test_adaptation_changes_weights_only_when_on():

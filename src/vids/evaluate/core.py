@@ -16,7 +16,10 @@ traces; ``null`` where a denominator is zero)::
       "oracle_f1": float | null,
       "sweep": {"thresholds": [...], "tp_rate": [...], "fn_rate": [...],
                 "fp_rate": [...], "tn_rate": [...], "f1": [...]},
-      "optimal": {"threshold": float, "confusion": Confusion, "events": Events}
+      "optimal": {"threshold": float, "confusion": Confusion, "events": Events},
+      "always_alarm_f1": float | null,      # F1 of an alarm on every sample: the floor any F1 must beat
+      "best_at_fp_5pct": {"threshold": float | null, "confusion": Confusion | null}
+                                            # the best F1 of the sweep with fp_rate <= 5 %
     }
 """
 
@@ -70,6 +73,22 @@ class Evaluation:
     def optimal_threshold(self) -> float:
         return float(self.sweep.thresholds[self.sweep.best])
 
+    def _always_alarm_f1(self) -> float | None:
+        pos = self.oracle.tp + self.oracle.fn
+        n = pos + self.oracle.fp + self.oracle.tn
+        return 2 * pos / (pos + n) if pos else None
+
+    def _best_at_fp(self, max_fp: float) -> dict:
+        sw = self.sweep
+        neg = sw.fp + sw.tn
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ok = np.flatnonzero((neg > 0) & (sw.fp / np.maximum(neg, 1) <= max_fp))
+        if ok.size == 0:
+            return {"threshold": None, "confusion": None}
+        f1 = np.nan_to_num(sw.f1[ok], nan=-1.0)
+        k = int(ok[np.flatnonzero(f1 == f1.max())[-1]])
+        return {"threshold": float(sw.thresholds[k]), "confusion": sw.confusion(k).to_dict()}
+
     def to_dict(self) -> dict:
         of1 = self.oracle.f1
         return {
@@ -91,6 +110,8 @@ class Evaluation:
                 "confusion": self.optimal.to_dict(),
                 "events": self.optimal_events,
             },
+            "always_alarm_f1": self._always_alarm_f1(),
+            "best_at_fp_5pct": self._best_at_fp(0.05),
             **self.extra,
         }
 

@@ -12,7 +12,8 @@ accel]``; ``Q``, ``R``, ``P0`` process, measurement and initial covariance;
 One step at time ``t`` with commands and readings:
 
 1. Not yet initialised, or the time since the last sample is not positive or
-   exceeds ``max_gap``: (re)initialise: ``x = z``, ``P = P0``, the window and
+   exceeds ``max_gap``: (re)initialise: ``x = z`` clamped to the physical
+   bounds (absent readings 0, so ``x`` and ``P`` are always finite), ``P = P0``, the window and
    the adaptation history are emptied, ``reset`` is set (a sample without all
    three readings cannot initialise; the next one tries again).
 2. Otherwise ``round(gap / dt)`` predictions with the previous sample's commands
@@ -29,8 +30,10 @@ One step at time ``t`` with commands and readings:
    an adaptation input.  No reading present:
    predict only; the window is not advanced; ``missing`` is set (also when only
    some readings or commands are missing; missing commands are held).
-3. The innovation (absent components as 0) enters the window; ``s1``, ``s2`` and
-   the alarm follow (:mod:`vids.detect.cusum`).
+3. The innovation (absent components as 0, each clamped to ``+-R_CLAMP`` so an
+   absurd reading cannot overflow the window sums) enters the window; ``s1``,
+   ``s2`` and the alarm follow (:mod:`vids.detect.cusum`; a non-finite statistic
+   alarms).
 4. UKF-MLP with adaptation on: one Adam step on the sample pair (inputs ``lead``
    samples ago, accel now) with learning rate
    :math:`l = lr (1 - \\sigma(S_{rate} \\|y\\|_2))` (paper eq. 14; the present
@@ -107,6 +110,9 @@ O_MISSING, O_RESET, O_BRIDGED, O_LR, O_X, O_S, O_GATED = (OUT["missing"], OUT["r
 W_STEP, W_UPD, W_SHARED = 0, 32, 32 + N_VEC
 S_UPD, S_PRED, N_SMAT = 0, N_MATS, N_MATS + 5
 
+#: innovation components enter the window clamped to +-R_CLAMP (far beyond any physical residual)
+R_CLAMP = 1e6
+
 #: sample columns as :func:`run` takes them
 SAMPLE_COLUMNS = ("t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel")
 
@@ -143,7 +149,7 @@ class KernelState:
 
 
 @njit(cache=True)
-def _initialise(fs, P, acc, ring, featq, mats, z, complete, out):
+def _initialise(fs, P, acc, ring, featq, cfg, mats, z, complete, out):
     window_reset(ring, acc)
     for i in range(3):
         fs[F_GCOUNT + i] = 0.0
@@ -156,13 +162,16 @@ def _initialise(fs, P, acc, ring, featq, mats, z, complete, out):
     out[O_S2] = 0.0
     out[O_ALARM] = 0.0
     out[O_RESET] = 1.0
+    for i in range(3):  # x = z within the physical bounds (0 for an absent reading); P = P0: always finite
+        lim = cfg[C_LIMIT + i]
+        v = z[i] if np.isfinite(z[i]) else 0.0
+        fs[F_X + i] = min(max(v, -lim), lim)
+        for j in range(3):
+            P[i, j] = mats[M_P0, i, j]
     if complete:
         for i in range(3):
-            fs[F_X + i] = z[i]
             out[O_R + i] = 0.0
-            out[O_X + i] = z[i]
-            for j in range(3):
-                P[i, j] = mats[M_P0, i, j]
+            out[O_X + i] = fs[F_X + i]
             out[O_S + i] = mats[M_P0, i, i] + mats[M_R, i, i]
         out[O_NIS] = 0.0
         fs[F_INIT] = 1.0
@@ -240,7 +249,7 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
 
     gap = t - fs[F_T]
     if fs[F_INIT] == 0.0 or not gap > 0.0 or gap > cfg[C_MAXGAP]:
-        _initialise(fs, P, acc, ring, featq, mats, z, n_avail == 3, out)
+        _initialise(fs, P, acc, ring, featq, cfg, mats, z, n_avail == 3, out)
         fs[F_T] = t
         for i in range(3):
             cmd[i] = new_cmd[i]
@@ -277,14 +286,18 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
                 S[i, i] = work[24 + i]
             out[O_R + i] = y[i]
             if mask[i] != 0.0:
-                r[i] = y[i]
-                rnorm2 += y[i] * y[i]
+                # the window sees the innovation within +-R_CLAMP: an absurd reading cannot overflow its sums
+                r[i] = min(max(y[i], -R_CLAMP), R_CLAMP)
+                rnorm2 += r[i] * r[i]
                 out[O_S + i] = S[i, i]
         out[O_NIS] = nis
         out[O_GATED] = gated
         window_push(ring, acc, r)
         s1, s2 = window_stats(acc, cfg[C_W:C_W + 3], cfg[C_W + 3:C_W + 12])
-        alarm = 1.0 if (abs(s1) > cfg[C_T1] and s2 > cfg[C_T2]) else 0.0
+        if np.isfinite(s1) and np.isfinite(s2):
+            alarm = 1.0 if (abs(s1) > cfg[C_T1] and s2 > cfg[C_T2]) else 0.0
+        else:  # cannot happen with clamped innovations; never let a broken statistic hide an attack
+            alarm = 1.0
         fs[F_S1] = s1
         fs[F_S2] = s2
         fs[F_ALARM] = alarm
@@ -317,7 +330,7 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
             elif x[i] < -lim:
                 x[i] = -lim
     else:
-        _initialise(fs, P, acc, ring, featq, mats, z, n_avail == 3, out)
+        _initialise(fs, P, acc, ring, featq, cfg, mats, z, n_avail == 3, out)
     for i in range(3):
         if fs[F_INIT] != 0.0:
             out[O_X + i] = x[i]

@@ -32,6 +32,38 @@ STATE_LIMIT = (150.0, 10.0, 50.0)
 P_FLOOR, P_CEILING = 1e-12, 1e4
 MAX_GAP_S = 1.0
 RATE_TOLERANCE = 0.01
+#: the longest CUSUM window a model may have (samples)
+MAX_WINDOW = 100_000
+
+
+def settings_problem(window, adapt: AdaptConfig, points: MerwePoints) -> str | None:
+    """Why these detector, adaptation and sigma-point settings cannot run, or None.
+
+    Window ``2 <= N <= MAX_WINDOW``; Adam ``0 <= beta1, beta2 < 1``, ``eps > 0``;
+    ``learning_rate >= 0``, ``s_rate >= 0``, ``grad_clip > 0``; sigma points
+    ``1e-4 <= alpha <= 1`` and ``n + kappa > 0`` (so ``n + lambda > 0``).
+
+    >>> settings_problem(4, AdaptConfig(), MerwePoints(3)) is None
+    True
+    >>> settings_problem(4, AdaptConfig(beta1=1.0), MerwePoints(3))
+    'adaptation beta1 must be in [0, 1), got 1.0'
+    """
+    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or not 2 <= window <= MAX_WINDOW:
+        return f"window must be an integer from 2 to {MAX_WINDOW} samples, got {window!r}"
+    for name in ("beta1", "beta2"):
+        v = getattr(adapt, name)
+        if not 0.0 <= v < 1.0:
+            return f"adaptation {name} must be in [0, 1), got {v!r}"
+    for name, ok in (("eps", adapt.eps > 0), ("learning_rate", adapt.learning_rate >= 0),
+                     ("s_rate", adapt.s_rate >= 0), ("grad_clip", adapt.grad_clip > 0)):
+        if not (ok and np.isfinite(getattr(adapt, name))):
+            rule = "> 0" if name in ("eps", "grad_clip") else ">= 0"
+            return f"adaptation {name} must be a finite number {rule}, got {getattr(adapt, name)!r}"
+    if not 1e-4 <= points.alpha <= 1.0:
+        return f"sigma-point alpha must be in [1e-4, 1], got {points.alpha!r}"
+    if not (np.isfinite(points.beta) and np.isfinite(points.kappa_) and points.n + points.kappa_ > 0):
+        return f"sigma-point kappa must be finite and > -{points.n}, beta finite; got {points.kappa_!r}, {points.beta!r}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -174,11 +206,16 @@ class Model:
         Returns
         -------
         pandas.DataFrame
-            ``t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis, gated`` (+
-            ``attack`` when the trace has it); DESIGN.md "Verdicts".  ``gated``
-            is a bitmask of the readings left out of the update by the
-            innovation gate (1 speed, 2 yaw_rate, 4 accel; always 0 with the
-            gate off); ``nis`` is over the readings used in the update.
+            ``t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis, gated,
+            missing, reset, bridged`` (+ ``attack`` when the trace has it);
+            DESIGN.md "Verdicts".  ``gated`` is a bitmask of the readings left
+            out of the update by the innovation gate (1 speed, 2 yaw_rate,
+            4 accel; always 0 with the gate off); ``nis`` is over the readings
+            used in the update.  ``missing``, ``reset``, ``bridged`` are the
+            streaming :class:`~vids.pipeline.monitor.Verdict`'s: 1 where a
+            reading or command was absent, 1 where the filter was
+            (re)initialised, the number of predict-only steps inserted for
+            missing samples before this one.
         """
         from vids.trace import read_trace, validate_trace
 
@@ -232,6 +269,9 @@ def verdict_table(trace: pd.DataFrame, out: np.ndarray) -> pd.DataFrame:
         "r_accel": out[:, K.O_R + 2],
         "nis": out[:, K.O_NIS],
         "gated": out[:, K.O_GATED].astype(np.int8),
+        "missing": out[:, K.O_MISSING].astype(np.int8),
+        "reset": out[:, K.O_RESET].astype(np.int8),
+        "bridged": out[:, K.O_BRIDGED].astype(np.int64),
     }
     if "attack" in trace.columns:
         cols["attack"] = trace["attack"].to_numpy().astype(np.int8)

@@ -36,7 +36,7 @@ import numpy as np
 
 from vids import __version__
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
-from vids.errors import ModelFileError
+from vids.errors import ModelFileError, VidsError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
@@ -44,7 +44,7 @@ from vids.model.features import FEATURES, Normaliser, lead_steps
 from vids.model.mlp import n_params
 from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel
-from vids.pipeline.model import DetectorConfig, MethodFit, Model
+from vids.pipeline.model import RATE_TOLERANCE, DetectorConfig, MethodFit, Model, settings_problem
 from vids.pipeline.registry import DEFAULT_METHOD, METHODS
 
 FORMAT = "vids-model"
@@ -52,6 +52,10 @@ FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 TRAINING_COLUMNS = ("t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel")
 _MATS = ("Q", "R", "P0")
+STATE = ("speed", "yaw_rate", "accel")
+ACTIVATION = "relu"
+#: largest member sizes (uncompressed bytes) a model file may declare
+MEMBER_LIMITS = {"header.json": 1 << 20, "arrays.npz": 64 << 20}
 
 
 def _key(method: str, mat: str) -> str:
@@ -98,13 +102,13 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "lead_steps": model.lead,
         "training_columns": list(TRAINING_COLUMNS),
         "features": list(FEATURES),
-        "state": ["speed", "yaw_rate", "accel"],
+        "state": list(STATE),
         "normalisation": {
             "input_mean": nz.input_mean.tolist(), "input_scale": nz.input_scale.tolist(),
             "input_low": nz.input_low.tolist(), "input_high": nz.input_high.tolist(),
             "target_mean": nz.target_mean, "target_scale": nz.target_scale,
         },
-        "mlp": {"hidden": model.hidden, "layers": [5, model.hidden, 1], "activation": "relu"},
+        "mlp": {"hidden": model.hidden, "layers": [len(FEATURES), model.hidden, 1], "activation": ACTIVATION},
         "window": int(d.window),
         "W_r1": np.asarray(d.w1, float).tolist(),
         "W_r2": np.asarray(d.w2, float).tolist(),
@@ -145,18 +149,50 @@ def _fail(path, msg):
     raise ModelFileError(f"{path}: {msg}")
 
 
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+
+
 def _finite_vector(path, value, n, what):
-    a = np.asarray(value, dtype=float)
-    if a.shape != (n,) or not np.isfinite(a).all():
+    if not isinstance(value, list) or len(value) != n or not all(_is_number(v) for v in value):
         _fail(path, f"{what} must be {n} finite numbers")
-    return a
+    return np.asarray(value, dtype=float)
+
+
+def _finite_matrix(path, value, n, what):
+    if not isinstance(value, list) or len(value) != n or not all(
+            isinstance(row, list) and len(row) == n and all(_is_number(v) for v in row) for row in value):
+        _fail(path, f"{what} must be a finite {n} x {n} matrix")
+    return np.asarray(value, dtype=float)
 
 
 def _number(path, header, key, positive=False):
     v = header.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
+    if not _is_number(v) or (positive and v <= 0):
         _fail(path, f"header field {key!r} must be a finite{' positive' if positive else ''} number, got {v!r}")
     return float(v)
+
+
+def _integer(path, header, key):
+    v = header.get(key)
+    if isinstance(v, bool) or not isinstance(v, int):
+        _fail(path, f"header field {key!r} must be an integer, got {v!r}")
+    return v
+
+
+def _same(path, header, key, expected, what):
+    if header[key] != expected:
+        _fail(path, f"{what} {header[key]!r} differ from this vids's {expected!r} ({key})")
+
+
+def _read_member(zf: zipfile.ZipFile, name: str) -> bytes:
+    """A member's bytes, never more than its limit (the declared size may lie)."""
+    limit = MEMBER_LIMITS[name]
+    with zf.open(name) as f:
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise ModelFileError(f"member {name} too large (more than {limit} bytes)")
+    return data
 
 
 def load_model(path) -> Model:
@@ -169,10 +205,17 @@ def load_model(path) -> Model:
             names = set(zf.namelist())
             if not {"header.json", "arrays.npz"} <= names:
                 _fail(src, "not a vids model file (header.json or arrays.npz missing)")
-            raw_header = zf.read("header.json")
-            blob = zf.read("arrays.npz")
-    except (zipfile.BadZipFile, EOFError, OSError, zipfile.LargeZipFile, ValueError) as exc:
-        _fail(src, f"not a vids model file or truncated ({type(exc).__name__}: {str(exc)[:60]})")
+            for name, limit in MEMBER_LIMITS.items():  # before reading: a zip bomb is refused unread
+                size = zf.getinfo(name).file_size
+                if size > limit:
+                    _fail(src, f"member {name} too large ({size} bytes, at most {limit}); not a vids model file")
+            raw_header = _read_member(zf, "header.json")
+            blob = _read_member(zf, "arrays.npz")
+    except ModelFileError:
+        raise
+    except Exception as exc:  # zipfile raises many types for damaged files (zlib.error, NotImplementedError, ...)
+        msg = str(exc).replace("\n", " ")[:60]
+        _fail(src, f"not a vids model file, damaged or truncated ({type(exc).__name__}: {msg})")
     try:
         header = json.loads(raw_header.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -192,14 +235,31 @@ def load_model(path) -> Model:
         _fail(src, f"unreadable arrays ({type(exc).__name__})")
     try:
         return _build(src, header, arrays)
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        _fail(src, f"malformed header ({type(exc).__name__}: {str(exc)[:80]})")
+    except ModelFileError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError, ZeroDivisionError,
+            VidsError) as exc:
+        msg = str(exc).replace("\n", " ")[:80]
+        _fail(src, f"malformed header ({type(exc).__name__}: {msg})")
 
 
 def _build(src, header, arrays) -> Model:
-    hidden = header["mlp"]["hidden"]
-    if not isinstance(hidden, int) or hidden < 1:
+    _same(src, header, "training_columns", list(TRAINING_COLUMNS), "training columns (trained on other columns?)")
+    _same(src, header, "features", list(FEATURES), "MLP features")
+    _same(src, header, "state", list(STATE), "filter state")
+    _same(src, header, "default_method", DEFAULT_METHOD, "default method")
+    if not isinstance(header["methods"], dict) or set(header["methods"]) != set(METHODS):
+        _fail(src, f"methods {header['methods']!r} differ from this vids's {sorted(METHODS)}")
+    mlp = header["mlp"]
+    hidden = mlp["hidden"]
+    if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
         _fail(src, f"mlp hidden size must be a positive integer, got {hidden!r}")
+    if mlp["activation"] != ACTIVATION:
+        _fail(src, f"mlp activation {mlp['activation']!r} is not this vids's {ACTIVATION!r}")
+    layers = mlp["layers"]
+    if (not isinstance(layers, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in layers)
+            or layers != [len(FEATURES), hidden, 1]):
+        _fail(src, f"mlp layers {layers!r} do not match {len(FEATURES)} inputs, hidden {hidden}, 1 output")
     expected = {"mlp_theta": (n_params(hidden),)}
     for name in METHODS:
         for mat in _MATS:
@@ -212,12 +272,21 @@ def _build(src, header, arrays) -> Model:
             _fail(src, f"array {k!r} has shape {a.shape} ({a.dtype}); expected {shape} float64")
         if not np.isfinite(a).all():
             _fail(src, f"array {k!r} holds non-finite values")
-    if [list(s) for s in expected.values()] != [header["arrays"][k] for k in expected]:
+    shapes = header["arrays"]
+    if not isinstance(shapes, dict) or set(shapes) != set(expected) or any(
+            shapes[k] != list(s) or any(isinstance(v, bool) for v in shapes[k]) for k, s in expected.items()):
         _fail(src, "array shapes in the header do not match the arrays")
     dt = _number(src, header, "sample_interval", positive=True)
-    lead = header["lead_steps"]
-    if lead != lead_steps(dt):
+    lead = _integer(src, header, "lead_steps")
+    try:
+        expected_lead = lead_steps(dt)
+    except VidsError as exc:
+        _fail(src, f"sample_interval {dt!r}: {str(exc).replace(chr(10), ' ')}")
+    if lead != expected_lead:
         _fail(src, f"lead_steps {lead!r} does not match the sample interval {dt}")
+    rate = _number(src, header, "sample_rate_hz", positive=True)
+    if abs(rate * dt - 1.0) > 1e-9:
+        _fail(src, f"sample_rate_hz {rate!r} does not match sample_interval {dt!r} ({1 / dt:.6g} Hz)")
     nzh = header["normalisation"]
     nz = Normaliser(
         _finite_vector(src, nzh["input_mean"], 5, "input_mean"), _finite_vector(src, nzh["input_scale"], 5, "input_scale"),
@@ -226,12 +295,10 @@ def _build(src, header, arrays) -> Model:
     if np.any(nz.input_scale <= 0) or np.any(nz.input_low > nz.input_high):
         _fail(src, "normalisation scales must be positive and low <= high")
     window = header["window"]
-    if not isinstance(window, int) or window < 1:
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
         _fail(src, f"window must be a positive integer, got {window!r}")
     w1 = _finite_vector(src, header["W_r1"], 3, "W_r1")
-    w2 = np.asarray(header["W_r2"], dtype=float)
-    if w2.shape != (3, 3) or not np.isfinite(w2).all():
-        _fail(src, "W_r2 must be a finite 3 x 3 matrix")
+    w2 = _finite_matrix(src, header["W_r2"], 3, "W_r2")
     gamma = _number(src, header, "gamma")
     if gamma < 0:
         _fail(src, f"gamma must be >= 0, got {gamma}")
@@ -259,19 +326,27 @@ def _build(src, header, arrays) -> Model:
     methods = {}
     for name in METHODS:
         t1 = header["methods"][name]["threshold"]
-        if isinstance(t1, bool) or not isinstance(t1, (int, float)) or not math.isfinite(t1) or t1 < 0:
+        if not _is_number(t1) or t1 < 0:
             _fail(src, f"threshold of {name} must be a finite number >= 0, got {t1!r}")
         methods[name] = MethodFit(*(arrays[_key(name, m)] for m in _MATS), float(t1))
     ad = header["adaptation"]
-    adapt = AdaptConfig(bool(ad["enabled"]), *(_number(src, ad, k) for k in
-                                                ("learning_rate", "s_rate", "grad_clip", "beta1", "beta2", "eps")))
+    if not isinstance(ad["enabled"], bool):
+        _fail(src, f"adaptation.enabled must be true or false, got {ad['enabled']!r}")
+    adapt = AdaptConfig(ad["enabled"], *(_number(src, ad, k) for k in
+                                         ("learning_rate", "s_rate", "grad_clip", "beta1", "beta2", "eps")))
     sp = header["sigma_points"]
     points = MerwePoints(3, _number(src, sp, "alpha", positive=True), _number(src, sp, "beta"), _number(src, sp, "kappa"))
+    problem = settings_problem(window, adapt, points)
+    if problem:
+        _fail(src, problem)
     y = header["yaw_model"]
     yaw = YawModel(_number(src, y, "alpha"), _number(src, y, "gain"), _number(src, y, "understeer"))
     p = header["physics"]
     phys = PhysicsModel(*(_number(src, p, k) for k in ("throttle_gain", "brake_gain", "resistance_accel",
                                                       "travel_resistance")))
-    return Model(dt, int(lead), arrays["mlp_theta"], hidden, nz, yaw, phys, methods, detector, adapt, points,
-                 _number(src, header, "max_gap", positive=True), dict(header.get("training") or {}),
+    training = header.get("training")
+    if training is not None and not isinstance(training, dict):
+        _fail(src, f"training report must be a mapping, got {training!r}")
+    return Model(dt, lead, arrays["mlp_theta"], hidden, nz, yaw, phys, methods, detector, adapt, points,
+                 _number(src, header, "max_gap", positive=True), dict(training or {}),
                  gating=gating, profile=profile)

@@ -49,11 +49,14 @@ from vids.model.mlp import MlpConfig, fit_mlp, predict
 from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel
 from vids.pipeline import kernel as K
-from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace
+from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
 from vids.pipeline.registry import METHODS
 
 MIN_TRAIN_PAIRS = 200
+#: training rows must vary at least this much (std of speed m/s, of accel m/s^2): a parked car
+#: gives thresholds ~0, so every later sample would alarm
+MIN_SPEED_STD, MIN_ACCEL_STD = 0.1, 0.01
 #: seconds at the start of each segment left out of the calibration (the filter settling from P0)
 WARMUP_S = 1.0
 #: keyword -> (config group, field) accepted by :func:`train`
@@ -92,6 +95,12 @@ def _configs(config: dict):
     if int(d.window) < 2:
         raise SpecError(f"window must be at least 2 samples (the variance s2 of one sample is 0, so "
                         f"s2 > gamma t1 never holds), got {d.window}")
+    try:
+        problem = settings_problem(int(d.window), groups["adapt"], groups["points"])
+    except TypeError as exc:
+        raise SpecError(f"training option: {exc}") from None
+    if problem:
+        raise SpecError(problem)
     if d.false_alarm_rate is not None and not 0.0 <= float(d.false_alarm_rate) < 1.0:
         raise SpecError(f"false-alarm rate must be in [0, 1), got {d.false_alarm_rate}")
     if d.calibration_data not in ("all", "held_out"):
@@ -218,6 +227,12 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     if len(train_pairs.rows) < MIN_TRAIN_PAIRS:
         raise InputError(f"only {len(train_pairs.rows)} usable attack-free training samples "
                          f"(need at least {MIN_TRAIN_PAIRS}); give longer or more traces",
+                         file=loaded[0][0] if len(loaded) == 1 else None)
+    speed_all, accel_all = np.concatenate(pieces[0]), np.concatenate(pieces[2])
+    if np.std(speed_all) < MIN_SPEED_STD or np.std(accel_all) < MIN_ACCEL_STD:
+        raise InputError(f"the usable training rows barely vary (std of speed {np.std(speed_all):.3g} m/s, of "
+                         f"accel {np.std(accel_all):.3g} m/s^2; need at least {MIN_SPEED_STD} and {MIN_ACCEL_STD}): "
+                         "a parked or constant-speed car cannot teach the detector; give real driving",
                          file=loaded[0][0] if len(loaded) == 1 else None)
     say(f"training on {len(train_pairs.rows)} samples, validating on {len(val_pairs.rows)} "
         f"({1 / dt:.4g} Hz, lead {lead} sample(s))")

@@ -40,10 +40,10 @@ class Protocol:
 
     train_duration: float = 450.0  # per preset: 4 x 450 s = 30 min = 36,000 samples at 20 Hz
     train_seed: int = 1000
-    test_seeds: tuple[int, ...] = (1, 2, 3)
+    test_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
     test_duration: float = 80.0
-    normal_seeds: tuple[int, ...] = (500, 501)
-    normal_duration: float = 300.0
+    normal_seeds: tuple[int, ...] = (500, 501, 502)
+    normal_duration: float = 600.0
     presets: tuple[str, ...] = PRESETS
     rate_hz: float = 20.0
     seed: int = 0

@@ -40,14 +40,16 @@ def attack_table(name: str, block: dict, paper: dict | None) -> str:
     row("Optimal threshold t1", lambda d: _num(d["optimal"]["threshold"]), "threshold", lambda v: _num(v))
     row("F1-score (pooled)", lambda d: _num(d["optimal"]["confusion"]["f1"]), "f1", lambda v: _num(v))
     row("F1 per seed, mean ± sd", lambda d: _pm(d["per_seed"]["optimal_f1"]))
-    row("oracle F1", lambda d: _num(d["oracle_f1"]))
+    row("oracle F1 (alarm exactly where the attack changed something)", lambda d: _num(d["oracle_f1"]))
+    row("F1 of an always-on alarm (the floor)", lambda d: _num(d["always_alarm_f1"]))
     row("True positives (TP)", lambda d: _pct(d["optimal"]["confusion"]["tp_rate"]), "tp_rate")
     row("False positives (FP)", lambda d: _pct(d["optimal"]["confusion"]["fp_rate"]), "fp_rate")
     row("True negatives (TN)", lambda d: _pct(d["optimal"]["confusion"]["tn_rate"]), "tn_rate")
     row("False negatives (FN)", lambda d: _pct(d["optimal"]["confusion"]["fn_rate"]), "fn_rate")
     row("observable pulses detected", lambda d: _events(d["optimal"]["events"]))
     row("median detection delay", lambda d: _delay(d["optimal"]["events"]))
-    row("**calibrated** t1 (from training data)", lambda d: _num(d["threshold"]))
+    row("best F1 with FP rate <= 5 % (t1)", lambda d: _best_fp(d["best_at_fp_5pct"]))
+    row("**calibrated** t1 (attack-free training data, 1 false alarm/h)", lambda d: _num(d["threshold"]))
     row("F1 at calibrated t1", lambda d: _num(d["at_threshold"]["f1"]))
     row("F1 per seed at calibrated t1", lambda d: _pm(d["per_seed"]["calibrated_f1"]))
     row("TP / FP at calibrated t1", lambda d: f"{_pct(d['at_threshold']['tp_rate'])} / {_pct(d['at_threshold']['fp_rate'])}")
@@ -57,6 +59,13 @@ def attack_table(name: str, block: dict, paper: dict | None) -> str:
     head = f"| Metric | {' | '.join(cols)} |\n|---|{'---|' * len(cols)}\n"
     body = "".join(f"| {label} | {' | '.join(vals)} |\n" for label, vals in rows)
     return f"### {name}: `{block['spec']}`\n\n{head}{body}"
+
+
+def _best_fp(b: dict) -> str:
+    if not b or b.get("confusion") is None:
+        return "n/a"
+    c = b["confusion"]
+    return f"{_num(c['f1'], 3)} (TP {_pct(c['tp_rate'])}, FP {_pct(c['fp_rate'])}; t1 {_num(b['threshold'])})"
 
 
 def _events(e: dict) -> str:
@@ -88,14 +97,12 @@ def results_markdown(results: dict) -> str:
     ]
     for name, block in results["attacks"].items():
         parts.append(attack_table(name, block, results["paper"] if name.startswith("actuator") else None))
-    parts.append("### Attack-free drives (calibrated thresholds)\n")
-    parts.append("| Method | drives | hours | false alarms | per hour | per-sample FP rate |\n|---|---|---|---|---|---|\n")
+    table = "| Method | drives | hours | false alarms | per hour | per-sample FP rate |\n|---|---|---|---|---|---|\n"
     for v in VARIANTS:
         n = results["normal"][v]
-        parts.append(
-            f"| {LABEL[v]} | {n['drives']} | {n['hours']:.2f} | {n['false_alarms']} | "
-            f"{_num(n['false_alarms_per_hour'], 3)} | {_pct(n['fp_rate'])} |\n"
-        )
+        table += (f"| {LABEL[v]} | {n['drives']} | {n['hours']:.2f} | {n['false_alarms']} | "
+                  f"{_num(n['false_alarms_per_hour'], 3)} | {_pct(n['fp_rate'])} |\n")
+    parts.append("### Attack-free drives (calibrated thresholds)\n\n" + table)
     t = results["timing"]
     parts.append(
         "\nTiming: " + ", ".join(f"{k.removesuffix('_s')} {v:.1f} s" for k, v in t.items()) + ".\n"
