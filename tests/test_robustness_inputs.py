@@ -278,8 +278,6 @@ def test_edited_can_mappings_parse_or_are_one_input_error():
     assert n > 200
 
 
-@pytest.mark.xfail(strict=True, reason="core gap: training on driving without variation (a parked car) gives "
-                                       "thresholds ~0, so every later sample alarms; proposed: an InputError")
 def test_training_on_a_parked_car_is_refused():
     n = 3000
     parked = pd.DataFrame({"t": np.arange(n) * 0.05, **{c: np.zeros(n) for c in

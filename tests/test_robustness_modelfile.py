@@ -98,6 +98,8 @@ damage = st.one_of(
 
 def damaged(raw: bytes, how) -> bytes:
     kind, pos, arg = how
+    if not raw:  # an earlier cut left nothing to damage
+        return raw
     b = bytearray(raw)
     i = pos % len(b)
     if kind == "flip":
@@ -109,8 +111,6 @@ def damaged(raw: bytes, how) -> bytes:
     return bytes(b)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: load_model lets zlib.error (damaged deflate data) and "
-                                       "NotImplementedError (damaged compression field) escape; see report")
 @FUZZ
 @given(st.lists(damage, min_size=1, max_size=3))
 def test_fuzzed_model_file_is_rejected_or_identical(saved, tmp_path_factory, hows):
@@ -133,9 +133,9 @@ def test_truncated_model_file_is_always_rejected(saved, tmp_path_factory, cut):
 
 
 @pytest.mark.parametrize("what", [
-    pytest.param("deflate", marks=pytest.mark.xfail(strict=True, reason="core bug: zlib.error escapes load_model")),
-    pytest.param("method", marks=pytest.mark.xfail(strict=True, reason="core bug: NotImplementedError escapes")),
-    pytest.param("encrypted", marks=pytest.mark.xfail(strict=True, reason="core bug: RuntimeError escapes")),
+    "deflate",
+    "method",
+    "encrypted",
     "crc",
 ])
 def test_damaged_zip_members_are_model_file_errors(saved, tmp_path, what):
@@ -186,8 +186,6 @@ def _kind(v) -> str:
 WRONG_TYPES = [None, True, "1", "x", [], [1.0, 2.0], {}, {"a": 1}]
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: _build accepts wrongly typed header values (\"1\" or true for "
-                                       "a number, any value for adaptation.enabled, true for window); see report")
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.data())
 def test_wrongly_typed_header_field_is_rejected_or_harmless(saved, tmp_path_factory, data):
@@ -237,26 +235,16 @@ def _edit(header, dotted: str, value):
     ("max_gap", -1.0, "max_gap"),
     ("normalisation.input_scale", [1.0, 1.0, 0.0, 1.0, 1.0], "normalisation"),
     ("W_r2", [[1.0, 0.0], [0.0, 1.0]], "W_r2"),
-    pytest.param("training_columns", ["t", "throttle", "brake", "steer", "speed", "yaw_rate", "lateral_accel"],
-                 "column", marks=pytest.mark.xfail(strict=True, reason="core bug: training_columns never checked")),
-    pytest.param("features", ["a", "b", "c", "d", "e"], "feature",
-                 marks=pytest.mark.xfail(strict=True, reason="core bug: features never checked")),
-    pytest.param("mlp.activation", "tanh", "activation",
-                 marks=pytest.mark.xfail(strict=True, reason="core bug: activation never checked (loads as relu)")),
-    pytest.param("mlp.layers", [5, 64, 1], "layers",
-                 marks=pytest.mark.xfail(strict=True, reason="core bug: layers not checked against hidden")),
-    pytest.param("sample_rate_hz", 10.0, "sample", marks=pytest.mark.xfail(
-        strict=True, reason="core bug: sample_rate_hz not checked against sample_interval")),
-    pytest.param("sample_interval", 0.03, "sample", marks=pytest.mark.xfail(
-        strict=True, reason="core bug: InputError from lead_steps escapes instead of ModelFileError")),
-    pytest.param("adaptation.beta1", -1.0, "beta1", marks=pytest.mark.xfail(
-        strict=True, reason="core bug: adaptation ranges unchecked (detect then raises ZeroDivisionError)")),
-    pytest.param("adaptation.eps", 0.0, "eps", marks=pytest.mark.xfail(
-        strict=True, reason="core bug: adaptation ranges unchecked (detect then raises ZeroDivisionError)")),
-    pytest.param("sigma_points.alpha", 1e-308, "alpha", marks=pytest.mark.xfail(
-        strict=True, reason="core bug: sigma-point ranges unchecked (detect then raises ZeroDivisionError)")),
-    pytest.param("window", 2**70, "window", marks=pytest.mark.xfail(
-        strict=True, reason="core bug: no upper bound on window (detect then raises ValueError)")),
+    ("training_columns", ["t", "throttle", "brake", "steer", "speed", "yaw_rate", "lateral_accel"], "column"),
+    ("features", ["a", "b", "c", "d", "e"], "feature"),
+    ("mlp.activation", "tanh", "activation"),
+    ("mlp.layers", [5, 64, 1], "layers"),
+    ("sample_rate_hz", 10.0, "sample"),
+    ("sample_interval", 0.03, "sample"),
+    ("adaptation.beta1", -1.0, "beta1"),
+    ("adaptation.eps", 0.0, "eps"),
+    ("sigma_points.alpha", 1e-308, "alpha"),
+    ("window", 2**70, "window"),
 ])
 def test_edited_header_is_a_model_file_error(saved, tmp_path, field, value, words):
     _, header, blob, _ = saved
@@ -293,8 +281,6 @@ def _zip(members: dict) -> bytes:
     return buf.getvalue()
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: members are read whole with no size limit (a zip bomb "
-                                       "exhausts memory); see report")
 def test_oversized_member_is_refused_before_reading(saved, tmp_path):
     _, header, blob, _ = saved
     text = json.dumps(header)

@@ -136,8 +136,6 @@ def test_max_gap_is_trained_saved_and_loaded(tmp_path):
     assert mon.step(ROWS[66]).reset  # 0.45 s
 
 
-@pytest.mark.xfail(strict=True, reason="core gap: the batch verdict table does not report bridged gaps, resets or "
-                                       "missing readings (Verdict does); proposed columns missing/reset/bridged")
 def test_batch_verdicts_report_gaps_and_missing_readings():
     model = trained_model()
     tr = drive(20.0, seed=63)
@@ -181,9 +179,6 @@ def test_no_input_makes_the_filter_state_non_finite(samples, method, profile):
     assert np.isfinite(r).all() and np.std(r) < 0.3  # and the filter recovers
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: the filter initialises on the readings unclamped; an absurd "
-                                       "one (yaw rate 5.8e169) overflows the next prediction and leaves the state "
-                                       "NaN until a complete sample re-initialises it; see report")
 def test_initialising_on_an_absurd_reading_keeps_the_state_finite():
     method = "ukf-mlp"  # the KF clamps on its next step and happens to survive
     """Found by test_no_input_makes_the_filter_state_non_finite (its shrunk example)."""
@@ -201,8 +196,6 @@ def test_initialising_on_an_absurd_reading_keeps_the_state_finite():
     assert np.all(np.abs(mon.state) <= np.array([150.0, 10.0, 50.0]))  # the kernel's physical bounds
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: an absurd but finite reading (|accel| >= ~1e154) overflows the "
-                                       "window sums: s2 becomes NaN and no alarm is raised (an evasion); see report")
 @pytest.mark.parametrize("profile", ["paper", "robust"])
 @pytest.mark.parametrize("value", [1e160, -1e300, 1.7e308])
 def test_absurd_readings_keep_statistics_finite_and_alarm(profile, value):

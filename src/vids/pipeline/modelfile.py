@@ -13,9 +13,14 @@ shape of every array and the SHA-256 of ``arrays.npz``.  ``arrays.npz``
 (``allow_pickle=False``) holds the MLP weights and each method's ``Q``, ``R``,
 ``P0``.
 
-Loading verifies the checksum, the format version, every shape and that every
-number is finite; any problem is a :class:`vids.errors.ModelFileError` naming the
-file.  Writing is atomic (:func:`vids.trace.atomic_path`).
+Loading verifies the zip itself (local headers agree with the central
+directory; members no larger than :data:`MEMBER_LIMITS`, checked before
+reading), the checksum, the format version, every shape, that every number is a
+finite number (not a string or a boolean) within its range
+(:func:`vids.pipeline.model.settings_problem`), and that the columns, features,
+state, activation, layers, sample rate and default method are this vids's; any
+problem (a damaged zip included) is a :class:`vids.errors.ModelFileError`
+naming the file.  Writing is atomic (:func:`vids.trace.atomic_path`).
 
 Versions: 2 added ``profile``, ``false_alarms_per_hour``, ``calibration_data`` and ``gating``
 (``false_alarm_rate`` may be null).  Version-1 files still load: gating off,
@@ -29,6 +34,7 @@ import io
 import json
 import math
 import os
+import struct
 import zipfile
 from dataclasses import asdict
 
@@ -185,13 +191,29 @@ def _same(path, header, key, expected, what):
         _fail(path, f"{what} {header[key]!r} differ from this vids's {expected!r} ({key})")
 
 
-def _read_member(zf: zipfile.ZipFile, name: str) -> bytes:
+def _check_local_headers(src, zf: zipfile.ZipFile) -> None:
+    """Each member's local header must agree with the central directory on compression and flags
+    (zipfile reads the central copy only; a file vids wrote has both the same)."""
+    with open(src, "rb") as f:
+        for name in MEMBER_LIMITS:
+            info = zf.getinfo(name)
+            f.seek(info.header_offset)
+            local = f.read(30)
+            if len(local) < 30 or local[:4] != b"PK\x03\x04":
+                _fail(src, f"damaged zip: no local header for {name}")
+            flags, method = struct.unpack("<HH", local[6:10])
+            if method != info.compress_type or flags != info.flag_bits:
+                _fail(src, f"damaged zip: local header of {name} disagrees with the central directory "
+                           f"(compression {method} vs {info.compress_type}, flags {flags:#x} vs {info.flag_bits:#x})")
+
+
+def _read_member(src, zf: zipfile.ZipFile, name: str) -> bytes:
     """A member's bytes, never more than its limit (the declared size may lie)."""
     limit = MEMBER_LIMITS[name]
     with zf.open(name) as f:
         data = f.read(limit + 1)
     if len(data) > limit:
-        raise ModelFileError(f"member {name} too large (more than {limit} bytes)")
+        _fail(src, f"member {name} too large (more than {limit} bytes); not a vids model file")
     return data
 
 
@@ -209,8 +231,9 @@ def load_model(path) -> Model:
                 size = zf.getinfo(name).file_size
                 if size > limit:
                     _fail(src, f"member {name} too large ({size} bytes, at most {limit}); not a vids model file")
-            raw_header = _read_member(zf, "header.json")
-            blob = _read_member(zf, "arrays.npz")
+            _check_local_headers(src, zf)
+            raw_header = _read_member(src, zf, "header.json")
+            blob = _read_member(src, zf, "arrays.npz")
     except ModelFileError:
         raise
     except Exception as exc:  # zipfile raises many types for damaged files (zlib.error, NotImplementedError, ...)
@@ -254,12 +277,6 @@ def _build(src, header, arrays) -> Model:
     hidden = mlp["hidden"]
     if isinstance(hidden, bool) or not isinstance(hidden, int) or hidden < 1:
         _fail(src, f"mlp hidden size must be a positive integer, got {hidden!r}")
-    if mlp["activation"] != ACTIVATION:
-        _fail(src, f"mlp activation {mlp['activation']!r} is not this vids's {ACTIVATION!r}")
-    layers = mlp["layers"]
-    if (not isinstance(layers, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in layers)
-            or layers != [len(FEATURES), hidden, 1]):
-        _fail(src, f"mlp layers {layers!r} do not match {len(FEATURES)} inputs, hidden {hidden}, 1 output")
     expected = {"mlp_theta": (n_params(hidden),)}
     for name in METHODS:
         for mat in _MATS:
@@ -276,6 +293,12 @@ def _build(src, header, arrays) -> Model:
     if not isinstance(shapes, dict) or set(shapes) != set(expected) or any(
             shapes[k] != list(s) or any(isinstance(v, bool) for v in shapes[k]) for k, s in expected.items()):
         _fail(src, "array shapes in the header do not match the arrays")
+    if mlp["activation"] != ACTIVATION:
+        _fail(src, f"mlp activation {mlp['activation']!r} is not this vids's {ACTIVATION!r}")
+    layers = mlp["layers"]
+    if (not isinstance(layers, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in layers)
+            or layers != [len(FEATURES), hidden, 1]):
+        _fail(src, f"mlp layers {layers!r} do not match {len(FEATURES)} inputs, hidden {hidden}, 1 output")
     dt = _number(src, header, "sample_interval", positive=True)
     lead = _integer(src, header, "lead_steps")
     try:

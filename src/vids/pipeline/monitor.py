@@ -104,6 +104,16 @@ class Monitor:
         """Current filter mean ``[speed, yaw_rate, accel]`` (copy)."""
         return self._state.fs[K.F_X:K.F_X + 3].copy()
 
+    @property
+    def state_mean(self) -> np.ndarray:
+        """Current filter mean ``[speed, yaw_rate, accel]`` (copy; the same as :attr:`state`)."""
+        return self._state.fs[K.F_X:K.F_X + 3].copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Current filter covariance (3 x 3, copy); always finite and symmetric positive definite."""
+        return self._state.P.copy()
+
     def reset(self) -> None:
         """Forget everything seen (weights back to the model's)."""
         fresh = self.model.new_state()
