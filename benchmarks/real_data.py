@@ -3,8 +3,8 @@
 Ingest the 60 s comma2k19 RAV4 log, train on the first 40 s, then run both
 methods on the last 20 s: clean (false alarms) and with sensor DoS on speed,
 acceleration and both (PWM, 1 s on / 1 s off from 42 s to 58 s), at the
-threshold calibrated on the training drive.  Also the same with a variant of the
-detector weights that include the speed residual (the paper's weights give it 0).
+threshold calibrated on the training drive, for both training profiles: "paper"
+(the paper's settings) and "robust" (innovation gating, speed residual weighted).
 
     .venv/bin/python benchmarks/real_data.py [--json OUT.json] [--seed N]
 
@@ -31,10 +31,7 @@ ATTACKS = {
     "DoS accel": "dos-sensor:accel@42s,period=2s,duty=0.5,end=58s",
     "DoS speed+accel": "dos-sensor:speed+accel@42s,period=2s,duty=0.5,end=58s",
 }
-VARIANTS = {
-    "paper weights": {},
-    "speed weighted": {"w1": (1.0, 0.01, 1.0), "w2": ((1.0, 0.0, 0.0), (0.0, 0.01, 0.0), (0.0, 0.0, 1.0))},
-}
+VARIANTS = {"paper profile": {"profile": "paper"}, "robust profile": {"profile": "robust"}}
 
 
 def rows(seed: int = 0):
