@@ -95,6 +95,10 @@ def figure_f1(sweeps: dict, attack: str, path: Path) -> Path:
         ax.plot(sw.thresholds[k], f1[k], "o", color=line.get_color())
         ax.annotate(f"{f1[k]:.3f} @ {sw.thresholds[k]:.3g}", (sw.thresholds[k], f1[k]), fontsize=8,
                     textcoords="offset points", xytext=(5, 5))
+    sw = sweeps[(attack, VARIANTS[0])]
+    pos, total = int(sw.tp[0] + sw.fn[0]), int(sw.tp[0] + sw.fn[0] + sw.fp[0] + sw.tn[0])
+    if pos:
+        ax.axhline(2 * pos / (pos + total), color="0.4", ls=":", lw=1, label="always-on alarm (floor)")
     ax.set_xscale("log")
     ax.set_xlabel("threshold t1 (each method on its own residual scale)")
     ax.set_ylabel("F1")
