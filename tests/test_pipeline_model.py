@@ -36,14 +36,17 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
         "missing": [int(v.missing) for v in stream], "reset": [int(v.reset) for v in stream],
         "bridged": [v.bridged for v in stream],
     })
+    if model.page.enabled:
+        got["page"] = [v.page for v in stream]
     for col in got.columns:
         a, b = batch[col].to_numpy(dtype=float), got[col].to_numpy(dtype=float)
         assert np.array_equal(a, b, equal_nan=True), col
     assert batch["alarm"].sum() > 0
     assert any(v.bridged == 2 for v in stream)
     assert (batch["gated"].sum() > 0) == (profile == "robust")
+    page = ["page", "page_alarm"] if profile == "robust" else []
     assert list(batch.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
-                                   "missing", "reset", "bridged", "attack"]
+                                   "missing", "reset", "bridged", *page, "attack"]
 
 
 def test_adaptation_changes_weights_only_when_on():

@@ -28,7 +28,7 @@ def drives():
 
 @pytest.fixture(scope="module")
 def model(drives):
-    return train(drives, seed=0, profile="robust")
+    return train(drives, seed=0, profile="robust", page_drift=0.0)  # the window test and gating alone (the Page test: tests/test_detect_page.py)
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """Evaluate: per-sample rates, F1, oracle F1, threshold sweeps and event metrics."""
 
-from vids.evaluate.core import SCHEMA, Evaluation, Run, evaluate_runs
+from vids.evaluate.core import SCHEMA, Evaluation, Run, evaluate_runs, fixed_alarms, window_alarms
 from vids.evaluate.events import Pulse, false_alarms, pulse_events, runs, summarise
 from vids.evaluate.metrics import Confusion, rates_for_thresholds
 from vids.evaluate.oracle import changed_samples
@@ -9,7 +9,7 @@ from vids.evaluate.sweep import Sweep, auto_thresholds, parse_range, sweep
 __all__ = [
     "SCHEMA", "Confusion", "Evaluation", "Pulse", "Run", "Sweep", "auto_thresholds", "changed_samples",
     "evaluate", "evaluate_runs", "false_alarms", "parse_range", "pulse_events", "rates_for_thresholds",
-    "runs", "summarise", "sweep",
+    "runs", "summarise", "sweep", "fixed_alarms", "window_alarms",
 ]
 
 

@@ -116,6 +116,20 @@ class Evaluation:
         }
 
 
+def fixed_alarms(verdicts: pd.DataFrame) -> np.ndarray:
+    """Alarms that do not depend on the window threshold t1 (the Page test's), else all False."""
+    if "page_alarm" in verdicts:
+        return verdicts["page_alarm"].to_numpy().astype(bool)
+    return np.zeros(len(verdicts), bool)
+
+
+def window_alarms(verdicts: pd.DataFrame, t1: float, gamma: float) -> np.ndarray:
+    """The detector's alarms had the window test run at ``t1`` (the other tests unchanged)."""
+    s1 = verdicts["s1"].to_numpy(float)
+    s2 = verdicts["s2"].to_numpy(float)
+    return ((np.abs(s1) > t1) & (s2 > gamma * t1)) | fixed_alarms(verdicts)
+
+
 def _labels(trace: pd.DataFrame) -> np.ndarray:
     return trace["attack"].to_numpy().astype(bool) if "attack" in trace else np.zeros(len(trace), bool)
 
@@ -143,7 +157,9 @@ def evaluate_runs(
     """Pool per-sample and event metrics over ``runs``; sweep ``t1``.
 
     ``threshold`` is the t1 the verdicts' ``alarm`` column was computed with;
-    the sweep recomputes alarms from ``s1``/``s2`` (they do not depend on t1).
+    the sweep recomputes alarms from ``s1``/``s2`` (they do not depend on t1),
+    OR-ed with ``page_alarm`` where the verdicts have it (that test keeps its
+    own calibrated threshold).
     """
     if not runs:
         raise ValueError("nothing to evaluate")
@@ -153,10 +169,11 @@ def evaluate_runs(
     y = np.concatenate(labels)
     s1 = np.concatenate([r.verdicts["s1"].to_numpy(float) for r in runs])
     s2 = np.concatenate([r.verdicts["s2"].to_numpy(float) for r in runs])
-    th = auto_thresholds(y, s1, s2, gamma) if thresholds is None else np.asarray(thresholds, float)
-    sw = sweep(y, s1, s2, th, gamma)
+    fixed = np.concatenate([fixed_alarms(r.verdicts) for r in runs])
+    th = auto_thresholds(y, s1, s2, gamma, fixed_alarm=fixed) if thresholds is None else np.asarray(thresholds, float)
+    sw = sweep(y, s1, s2, th, gamma, fixed)
     t_best = float(sw.thresholds[sw.best])
-    best_alarms = [(np.abs(r.verdicts["s1"].to_numpy(float)) > t_best) & (r.verdicts["s2"].to_numpy(float) > gamma * t_best) for r in runs]
+    best_alarms = [window_alarms(r.verdicts, t_best, gamma) for r in runs]
     per_trace = [
         {"name": r.name, "samples": len(r.trace), "attacked": int(lab.sum()), "changed": int(ch.sum())}
         for r, lab, ch in zip(runs, labels, changed)

@@ -87,12 +87,14 @@ class Confusion:
         return out
 
 
-def rates_for_thresholds(labels: np.ndarray, s1: np.ndarray, s2: np.ndarray, thresholds: np.ndarray, gamma: float):
+def rates_for_thresholds(labels: np.ndarray, s1: np.ndarray, s2: np.ndarray, thresholds: np.ndarray, gamma: float,
+                         fixed_alarm: np.ndarray | None = None):
     """Confusion counts of the window test for many thresholds at once.
 
     The alarm at threshold :math:`t_1` is :math:`|s_1| > t_1 \\wedge s_2 > \\gamma t_1`
     (paper eq. 17 with :math:`t_2 = \\gamma t_1`); it needs only the statistics,
-    so one detector run serves the whole sweep.
+    so one detector run serves the whole sweep.  ``fixed_alarm`` (e.g. the Page
+    test's alarms at its own calibrated threshold) is OR-ed into every alarm.
 
     Returns
     -------
@@ -108,10 +110,11 @@ def rates_for_thresholds(labels: np.ndarray, s1: np.ndarray, s2: np.ndarray, thr
     a1 = np.abs(np.asarray(s1, dtype=float))
     a2 = np.asarray(s2, dtype=float)
     th = np.asarray(thresholds, dtype=float)
+    extra = np.zeros(y.shape, bool) if fixed_alarm is None else np.asarray(fixed_alarm).astype(bool)
     tp = np.empty(th.size, dtype=np.int64)
     fp = np.empty(th.size, dtype=np.int64)
     for k, t1 in enumerate(th):  # one pass each; vectorising over k would need n*k memory
-        alarm = (a1 > t1) & (a2 > gamma * t1)
+        alarm = ((a1 > t1) & (a2 > gamma * t1)) | extra
         tp[k] = np.count_nonzero(alarm & y)
         fp[k] = np.count_nonzero(alarm & ~y)
     pos = int(np.count_nonzero(y))

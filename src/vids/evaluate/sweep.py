@@ -60,10 +60,10 @@ class Sweep:
         }
 
 
-def sweep(labels, s1, s2, thresholds, gamma: float) -> Sweep:
+def sweep(labels, s1, s2, thresholds, gamma: float, fixed_alarm=None) -> Sweep:
     """Confusion counts at every threshold (see :func:`rates_for_thresholds`)."""
     th = np.asarray(thresholds, dtype=float)
-    r = rates_for_thresholds(labels, s1, s2, th, gamma)
+    r = rates_for_thresholds(labels, s1, s2, th, gamma, fixed_alarm)
     return Sweep(th, r["tp"], r["fp"], r["tn"], r["fn"])
 
 
@@ -86,7 +86,7 @@ def parse_range(text: str) -> np.ndarray:
     return lo + step * np.arange(int(np.floor((hi - lo) / step + 1e-9)) + 1)
 
 
-def auto_thresholds(labels, s1, s2, gamma: float, n: int = N_POINTS) -> np.ndarray:
+def auto_thresholds(labels, s1, s2, gamma: float, n: int = N_POINTS, fixed_alarm=None) -> np.ndarray:
     """Log-spaced thresholds spanning the data, widened until the F1 peak is inside.
 
     Starts from the 50th percentile of ``|s1|`` to its maximum; if the best F1
@@ -103,7 +103,7 @@ def auto_thresholds(labels, s1, s2, gamma: float, n: int = N_POINTS) -> np.ndarr
         return th
     for _ in range(6):
         th = np.geomspace(lo, hi, n)
-        k = sweep(labels, s1, s2, th, gamma).best
+        k = sweep(labels, s1, s2, th, gamma, fixed_alarm).best
         if 0 < k < n - 1:
             break
         if k == 0:

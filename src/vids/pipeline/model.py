@@ -16,6 +16,7 @@ import pandas as pd
 
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
 from vids.detect.cusum import GAMMA, W_R1, W_R2, WINDOW
+from vids.detect.page import PageConfig, page_cap, page_statistic
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
@@ -88,12 +89,13 @@ class DetectorConfig:
 
 @dataclass(frozen=True)
 class MethodFit:
-    """One method's filter noise and calibrated threshold ``t1``."""
+    """One method's filter noise, calibrated threshold ``t1`` and Page threshold ``h``."""
 
     process_noise: np.ndarray
     measurement_noise: np.ndarray
     initial_cov: np.ndarray
     threshold: float
+    page_threshold: float = float("inf")
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,7 @@ class Model:
     training: Mapping = field(default_factory=dict)
     gating: GatingConfig = GatingConfig()
     profile: str = "paper"
+    page: PageConfig = PageConfig()
 
     # -- thresholds -------------------------------------------------------------------------
     def threshold(self, method: str = DEFAULT_METHOD) -> float:
@@ -132,6 +135,11 @@ class Model:
         """``t2 = gamma * t1`` (one gamma for both methods)."""
         get_method(method)
         return float(self.detector.gamma)
+
+    def page_threshold(self, method: str = DEFAULT_METHOD) -> float:
+        """Calibrated Page CUSUM threshold ``h`` of ``method`` (inf when the test is off)."""
+        get_method(method)
+        return float(self.methods[method].page_threshold) if self.page.enabled else float("inf")
 
     def with_thresholds(self, **thresholds: float) -> "Model":
         """A copy with new calibrated thresholds, e.g. ``with_thresholds(**{"ukf-mlp": 3.0})``."""
@@ -215,7 +223,9 @@ class Model:
             streaming :class:`~vids.pipeline.monitor.Verdict`'s: 1 where a
             reading or command was absent, 1 where the filter was
             (re)initialised, the number of predict-only steps inserted for
-            missing samples before this one.
+            missing samples before this one.  With the Page test on (robust
+            profile), also ``page`` (its statistic) and ``page_alarm``, and
+            ``alarm`` is the window test's alarm or ``page_alarm``.
         """
         from vids.trace import read_trace, validate_trace
 
@@ -228,7 +238,16 @@ class Model:
         self.check_rate(trace, source)
         cfg, mats = self.kernel_config(method, threshold, adapt)
         out = run_trace(self.new_state(), cfg, mats, trace)
-        return verdict_table(trace, out)
+        table = verdict_table(trace, out)
+        if self.page.enabled:  # the Page test runs on the residuals the estimator emitted
+            h = self.page_threshold(method)
+            stat = page_statistic(out[:, K.O_R:K.O_R + 3], out[:, K.O_RESET] != 0.0, self.page, page_cap(h))
+            hit = stat > h
+            at = table.columns.get_loc("bridged") + 1
+            table.insert(at, "page", stat)
+            table.insert(at + 1, "page_alarm", hit.astype(np.int8))
+            table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
+        return table
 
     def monitor(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
                 adapt: bool | None = None):

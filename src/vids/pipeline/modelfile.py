@@ -6,7 +6,8 @@ method and per-method thresholds ``t1``, ``gamma``, window, ``W_r1``, ``W_r2``,
 the calibration target (``false_alarms_per_hour``, or ``false_alarm_rate`` per
 sample when that rule was used; the rule's inputs are in ``training``), the
 innovation gate (``gating``: ``gate`` in standard deviations, 0 = off,
-``release`` in seconds), feature normalisation,
+``release`` in seconds), the Page CUSUM (``page``: ``drift``, 0 = off, and
+``weights``; per-method ``page_threshold``), feature normalisation,
 the trained sample rate and lead, training columns, adaptation parameters,
 sigma-point parameters, the yaw and physics fits, the training report, the
 shape of every array and the SHA-256 of ``arrays.npz``.  ``arrays.npz``
@@ -42,6 +43,7 @@ import numpy as np
 
 from vids import __version__
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
+from vids.detect.page import PageConfig
 from vids.errors import ModelFileError, VidsError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
@@ -100,7 +102,9 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "vids_version": __version__,
         "profile": model.profile,
         "default_method": DEFAULT_METHOD,
-        "methods": {name: {"threshold": fit.threshold, "adapt": bool(model.adapt.enabled and METHODS[name].adapts),
+        "methods": {name: {"threshold": fit.threshold,
+                           "page_threshold": fit.page_threshold if model.page.enabled else None,
+                           "adapt": bool(model.adapt.enabled and METHODS[name].adapts),
                            "description": METHODS[name].description}
                     for name, fit in model.methods.items()},
         "sample_interval": model.sample_interval,
@@ -124,6 +128,8 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "calibration_data": d.calibration_data,
         "gating": {"gate": model.gating.gates().tolist(),
                    "release": model.gating.releases().tolist()},
+        "page": {"drift": model.page.drift, "weights": np.asarray(model.page.weights, float).tolist(),
+                 "headroom": model.page.headroom},
         "adaptation": asdict(model.adapt),
         "sigma_points": {"alpha": model.points.alpha, "beta": model.points.beta, "kappa": model.points.kappa_},
         "yaw_model": asdict(model.yaw),
@@ -346,12 +352,25 @@ def _build(src, header, arrays) -> Model:
         profile = header["profile"]
         if not isinstance(profile, str):
             _fail(src, f"profile must be a name, got {profile!r}")
+    page = PageConfig()
+    if "page" in header:  # optional within version 2: files written before the Page test have none
+        ph = header["page"]
+        if not isinstance(ph, dict):
+            _fail(src, f"page must be a mapping, got {ph!r}")
+        page = PageConfig(_number(src, ph, "drift"), tuple(_finite_vector(src, ph["weights"], 3, "page weights").tolist()),
+                          _number(src, ph, "headroom"))
+        if page.problem():
+            _fail(src, page.problem())
     methods = {}
     for name in METHODS:
         t1 = header["methods"][name]["threshold"]
         if not _is_number(t1) or t1 < 0:
             _fail(src, f"threshold of {name} must be a finite number >= 0, got {t1!r}")
-        methods[name] = MethodFit(*(arrays[_key(name, m)] for m in _MATS), float(t1))
+        h = header["methods"][name].get("page_threshold")
+        if page.enabled and (not _is_number(h) or h < 0):
+            _fail(src, f"page_threshold of {name} must be a finite number >= 0, got {h!r}")
+        methods[name] = MethodFit(*(arrays[_key(name, m)] for m in _MATS), float(t1),
+                                  float(h) if page.enabled else float("inf"))
     ad = header["adaptation"]
     if not isinstance(ad["enabled"], bool):
         _fail(src, f"adaptation.enabled must be true or false, got {ad['enabled']!r}")
@@ -372,4 +391,4 @@ def _build(src, header, arrays) -> Model:
         _fail(src, f"training report must be a mapping, got {training!r}")
     return Model(dt, lead, arrays["mlp_theta"], hidden, nz, yaw, phys, methods, detector, adapt, points,
                  _number(src, header, "max_gap", positive=True), dict(training or {}),
-                 gating=gating, profile=profile)
+                 gating=gating, profile=profile, page=page)

@@ -23,6 +23,7 @@ import numpy as np
 
 from vids.errors import InputError
 from vids.estimate.gating import gated_names
+from vids.detect.page import page_cap, page_step
 from vids.pipeline import kernel as K
 
 _NAN = float("nan")
@@ -49,6 +50,9 @@ class Verdict(NamedTuple):
     adaptation rate used (0 when off or skipped).  ``gated``: the readings the
     innovation gate left out of this update (names; empty with the gate off,
     :mod:`vids.estimate.gating`); their residuals are still reported.
+    ``page``: the Page CUSUM statistic (:mod:`vids.detect.page`; 0 when that
+    test is off); ``alarm`` is the window test's alarm or ``page`` above its
+    threshold.
     """
 
     t: float
@@ -62,6 +66,7 @@ class Verdict(NamedTuple):
     bridged: int
     learning_rate: float
     gated: tuple = ()
+    page: float = 0.0
 
 
 def _value(sample: Mapping, name: str) -> float:
@@ -89,6 +94,11 @@ class Monitor:
         self._out = np.zeros(K.OUT_SIZE)
         s = self._state
         self._args = (*s.arrays(), self._cfg, self._mats, self._out)
+        self._page = np.zeros(2)
+        self._page_on = model.page.enabled
+        self._page_h = model.page_threshold(method)
+        self._page_args = (*(float(w) for w in model.page.weights), float(model.page.drift))
+        self._page_cap = float(page_cap(self._page_h))
 
     @property
     def threshold(self) -> float:
@@ -119,6 +129,7 @@ class Monitor:
         fresh = self.model.new_state()
         for name in ("fs", "P", "acc", "ring", "theta", "opt", "featq"):
             getattr(self._state, name)[...] = getattr(fresh, name)
+        self._page[:] = 0.0
 
     def step(self, sample: Mapping[str, float]) -> Verdict:
         """Process one sample: a mapping with ``t`` and any of the trace columns.
@@ -140,10 +151,16 @@ class Monitor:
             values = tuple(_value(sample, n) for n in ("throttle", "brake", "steer", "speed", "yaw_rate", "accel"))
         K.step(*self._args, t, *values)
         o = self._out.tolist()
-        return Verdict(t, o[K.O_ALARM] != 0.0, o[K.O_S1], o[K.O_S2],
+        alarm = o[K.O_ALARM] != 0.0
+        page = 0.0
+        if self._page_on:
+            page = page_step(self._page, o[K.O_R], o[K.O_R + 1], o[K.O_R + 2], *self._page_args,
+                             o[K.O_RESET] != 0.0, self._page_cap)
+            alarm = alarm or page > self._page_h
+        return Verdict(t, alarm, o[K.O_S1], o[K.O_S2],
                        Residual(o[K.O_R], o[K.O_R + 1], o[K.O_R + 2]), o[K.O_NIS],
                        o[K.O_MISSING] != 0.0, o[K.O_RESET] != 0.0, int(o[K.O_BRIDGED]), o[K.O_LR],
-                       _GATED[int(o[K.O_GATED])])
+                       _GATED[int(o[K.O_GATED])], page)
 
 
 def _toy_model():

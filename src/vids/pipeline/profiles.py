@@ -30,7 +30,11 @@ A profile is a named set of training keywords; keywords given to
   * window ``N = 2`` (0.1 s): less smearing of each pulse into the off phase;
   * ``gamma = 0``: the variance test suppresses DoS alarms (a zeroed reading is
     noise-free, a blocked actuator a steady offset);
-  * adaptation at 1e-4: at 1e-3 single-sample steps learn the attacks.
+  * adaptation at 1e-4: at 1e-3 single-sample steps learn the attacks;
+  * a second test, a two-sided Page CUSUM on the acceleration residual with
+    drift 0.2 m/s^2 (:mod:`vids.detect.page`), calibrated by the same rule: a
+    blocked pedal keeps the residual on one side for the whole pulse, which the
+    short window cannot tell from a gear shift at 1 false alarm per hour.
 
 Both calibrate ``t1`` for 1 false alarm per hour of attack-free driving
 (:mod:`vids.detect.calibrate`).
@@ -69,12 +73,13 @@ PROFILES: dict[str, Profile] = {
     "paper": Profile("paper", "the paper's settings: gamma 0.04, W_r1/W_r2 on accel and yaw rate, "
                               "adaptation lr 1e-3, no gating", {
                          "window": WINDOW, "gamma": PAPER_GAMMA, "w1": W_R1, "w2": W_R2,
-                         "adapt": True, "adapt_learning_rate": 1e-3, "gate": 0.0,
+                         "adapt": True, "adapt_learning_rate": 1e-3, "gate": 0.0, "page_drift": 0.0,
                      }),
     "robust": Profile("robust", "deployable: speed/yaw-rate innovation gating, speed residual weighted, "
-                                "window 2, gamma 0, adaptation lr 1e-4", {
+                                "window 2, gamma 0, adaptation lr 1e-4, Page CUSUM on accel", {
                           "window": 2, "gamma": 0.0, "w1": (0.5, 0.01, 1.0), "w2": W_R2,
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
+                          "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                       }),
 }
 

@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from vids.detect.calibrate import calibrate
+from vids.detect.page import PageConfig, page_statistic
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.noise import measurement_covariance, process_covariance
@@ -69,6 +70,8 @@ _KEYS = {
     "false_alarms_per_hour": ("detector", "false_alarms_per_hour"),
     "calibration_data": ("detector", "calibration_data"),
     "gate": ("gating", "gate"), "gate_release": ("gating", "release"),
+    "page_drift": ("page", "drift"), "page_weights": ("page", "weights"),
+    "page_headroom": ("page", "headroom"),
     "adapt": ("adapt", "enabled"), "adapt_learning_rate": ("adapt", "learning_rate"),
     "s_rate": ("adapt", "s_rate"), "grad_clip": ("adapt", "grad_clip"),
     "alpha": ("points", "alpha"), "beta": ("points", "beta"), "kappa": ("points", "kappa"),
@@ -78,7 +81,7 @@ _KEYS = {
 
 def _configs(config: dict):
     groups = {"mlp": MlpConfig(), "detector": DetectorConfig(), "adapt": AdaptConfig(), "points": MerwePoints(3),
-              "gating": GatingConfig()}
+              "gating": GatingConfig(), "page": PageConfig()}
     max_gap = MAX_GAP_S
     for key, value in config.items():
         if key not in _KEYS:
@@ -91,6 +94,9 @@ def _configs(config: dict):
                 groups[group] = replace(groups[group], **{name: value})
             except (TypeError, ValueError) as exc:
                 raise SpecError(f"training option {key}: {exc}") from None
+    page_problem = groups["page"].problem()
+    if page_problem:
+        raise SpecError(f"training option: {page_problem}")
     d = groups["detector"]
     if int(d.window) < 2:
         raise SpecError(f"window must be at least 2 samples (the variance s2 of one sample is 0, so "
@@ -192,7 +198,8 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         (``"all"`` attack-free samples, default, or ``"held_out"``); ``adapt``,
         ``adapt_learning_rate``, ``s_rate``, ``grad_clip`` (online adaptation);
         ``gate`` (innovation gate in standard deviations, 0 = off),
-        ``gate_release`` (seconds); ``alpha``, ``beta``, ``kappa`` (sigma
+        ``gate_release`` (seconds); ``page_drift`` (the Page CUSUM's drift on the
+        weighted residual, 0 = off; :mod:`vids.detect.page`), ``page_weights``, ``page_headroom``; ``alpha``, ``beta``, ``kappa`` (sigma
         points); ``max_gap`` (seconds).
 
     Examples
@@ -254,14 +261,24 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     q_kf = process_covariance(_physics_errors(tr1, cm1[:, 0], cm1[:, 1], phys, dt), R, dt, 1.0)
     methods = {"ukf-mlp": MethodFit(q_ukf, R, R.copy(), np.inf), "kf-physics": MethodFit(q_kf, R, R.copy(), np.inf)}
     model = Model(dt, lead, fit.theta, fit.hidden, nz, yaw, phys, methods, det_cfg, adapt_cfg, points, max_gap,
-                  gating=groups["gating"], profile=str(profile))
+                  gating=groups["gating"], profile=str(profile), page=groups["page"])
 
     thresholds, calibration = {}, {}
+    page_thresholds = {}
     for method in METHODS:
-        s1, s2 = _calibration_stats(model, method, loaded, pairs, masks, dt, det_cfg.calibration_data)
+        s1, s2, pages = _calibration_stats(model, method, loaded, pairs, masks, dt, det_cfg.calibration_data)
         cal = calibrate(s1, s2, det_cfg.gamma, dt, det_cfg.false_alarms_per_hour, det_cfg.false_alarm_rate)
         thresholds[method] = cal.threshold
         calibration[method] = cal.to_dict()
+        if model.page.enabled:  # the same rule on the Page statistic (gamma 0: the margin is p itself)
+            pcal = calibrate(pages, [np.ones_like(p) for p in pages], 0.0, dt,
+                             det_cfg.false_alarms_per_hour, det_cfg.false_alarm_rate)
+            page_thresholds[method] = model.page.headroom * pcal.threshold
+            calibration[method + "/page"] = pcal.to_dict()
+    if page_thresholds:
+        model = replace(model, methods={m: replace(f, page_threshold=page_thresholds[m])
+                                        for m, f in model.methods.items()})
+        say("calibrated Page CUSUM thresholds h: " + ", ".join(f"{m} {h:.4g}" for m, h in page_thresholds.items()))
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
               else f"{det_cfg.false_alarms_per_hour:g} false alarm(s) per hour")
@@ -286,7 +303,7 @@ def _calibration_stats(model: Model, method: str, loaded, pairs, masks, dt, data
     ``"held_out"``: the validation rows (the segment's last 20 %) only."""
     cfg, mats = model.kernel_config(method, threshold=0.0)
     warmup = max(int(round(WARMUP_S / dt)), model.detector.window)
-    s1s, s2s = [], []  # one piece per segment: excursions never run across segments
+    s1s, s2s, pages = [], [], []  # one piece per segment: excursions never run across segments
     for (name, tr), p, m in zip(loaded, pairs, masks):
         seg = segments(tr, dt)
         for s in np.unique(p.segment):
@@ -300,6 +317,8 @@ def _calibration_stats(model: Model, method: str, loaded, pairs, masks, dt, data
                 continue
             s1s.append(out[keep, K.O_S1])
             s2s.append(out[keep, K.O_S2])
+            if model.page.enabled:
+                pages.append(page_statistic(out[:, K.O_R:K.O_R + 3], out[:, K.O_RESET] != 0.0, model.page)[keep])
     if not s1s:
         raise InputError("no attack-free samples to calibrate the thresholds on")
-    return s1s, s2s
+    return s1s, s2s, pages

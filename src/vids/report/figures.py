@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vids.evaluate import window_alarms
 from vids.report.protocol import VARIANTS
 from vids.report.tables import LABEL
 
@@ -53,7 +54,7 @@ def figure_residuals(examples: dict, attack: str, path: Path) -> Path:
         ax.set_yscale("log")
         ax.legend(loc="upper left", fontsize=7)
         ax = axes[2, col]
-        alarm = (np.abs(verdicts["s1"]) > t1) & (verdicts["s2"] > gamma * t1)
+        alarm = window_alarms(verdicts, t1, gamma)
         ax.fill_between(t, 0, trace["attack"], step="post", color="C3", alpha=0.25, label="attack (truth)")
         ax.step(t, alarm.astype(int), where="post", color="C0", lw=0.9, label="alarm")
         ax.set_ylim(-0.1, 1.2)

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from vids.evaluate import Confusion, Run, evaluate_runs, false_alarms
+from vids.evaluate import Confusion, Run, evaluate_runs, false_alarms, window_alarms
 from vids.report.protocol import ATTACKS, FULL, PAPER_TABLE3, PROFILES, VARIANTS, Protocol, split_variant
 
 
@@ -25,7 +25,7 @@ def _progress(msg: str, t0: float) -> None:
 
 
 def _alarms_at(verdicts, t1: float, gamma: float) -> np.ndarray:
-    return (np.abs(verdicts["s1"].to_numpy(float)) > t1) & (verdicts["s2"].to_numpy(float) > gamma * t1)
+    return window_alarms(verdicts, t1, gamma)
 
 
 def _spread(values: list[float]) -> dict:

@@ -1,0 +1,97 @@
+"""The Page CUSUM test: against a brute-force formula, resets, missing residuals, and in the pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import vids
+from vids.detect.page import CLAMP, PageConfig, page_statistic
+from vids.errors import SpecError
+from vids.simulate import simulate
+
+
+def brute_force(x, drift, resets):
+    gp = gn = 0.0
+    out = []
+    for xi, r in zip(x, resets):
+        if r:
+            gp = gn = 0.0
+        if np.isfinite(xi):
+            xi = min(max(xi, -CLAMP), CLAMP)
+            gp, gn = max(0.0, gp + xi - drift), max(0.0, gn - xi - drift)
+        out.append(max(gp, gn))
+    return np.array(out)
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(1, 80), st.just(3)),
+              elements=st.floats(-5, 5) | st.just(np.nan)),
+       st.floats(0.01, 2.0), st.integers(0, 2**32 - 1))
+def test_equals_the_formula(r, drift, seed):
+    rng = np.random.default_rng(seed)
+    resets = rng.random(len(r)) < 0.05
+    w = rng.normal(size=3)
+    got = page_statistic(r, resets, PageConfig(drift, tuple(w)))
+    x = r @ w  # nan where any weighted channel is nan (a missing reading holds the sums)
+    np.testing.assert_allclose(got, brute_force(x, drift, resets), rtol=1e-12, atol=1e-12)
+    assert np.all(got >= 0)
+
+
+def test_sustained_offset_grows_a_dip_and_recovery_does_not():
+    n = 40
+    sustained = np.zeros((n, 3)); sustained[10:30, 2] = -0.6
+    dip = np.zeros((n, 3)); dip[10:14, 2] = -0.6; dip[14:18, 2] = +0.6  # a gear shift: dip, then recovery
+    cfg = PageConfig(0.2)
+    none = np.zeros(n, bool)
+    assert page_statistic(sustained, none, cfg).max() == pytest.approx(20 * 0.4)
+    assert page_statistic(dip, none, cfg).max() == pytest.approx(4 * 0.4)
+
+
+def test_absurd_residuals_stay_finite_and_the_cap_clears_the_alarm():
+    r = np.zeros((5, 3)); r[:, 2] = 1e300
+    assert np.isfinite(page_statistic(r, np.zeros(5, bool), PageConfig(0.1))).all()
+    r = np.zeros((100, 3)); r[:10, 2] = 1e9  # a huge anomaly, then normal residuals
+    p = page_statistic(r, np.zeros(100, bool), PageConfig(0.5), cap=10.0)
+    assert p.max() == 10.0 and p[10] == 9.5 and p[29] == 0.0  # decays from the cap at the drift per sample
+
+
+@pytest.fixture(scope="module")
+def robust_model():
+    drives = [simulate(p, duration=150, seed=40 + i) for i, p in enumerate(("urban", "suburban", "highway"))]
+    return vids.train(drives, seed=0, profile="robust")
+
+
+def test_robust_profile_has_a_calibrated_page_test(robust_model, tmp_path):
+    m = robust_model
+    assert m.page.enabled and np.isfinite(m.page_threshold("ukf-mlp")) and m.page_threshold("ukf-mlp") > 0
+    assert m.training["calibration"]["ukf-mlp/page"]["threshold"] * m.page.headroom == pytest.approx(
+        m.page_threshold("ukf-mlp"))
+    path = tmp_path / "m.vids"
+    m.save(path)
+    back = vids.load_model(path)
+    assert back.page == m.page and back.page_threshold("ukf-mlp") == m.page_threshold("ukf-mlp")
+    paper = vids.train([simulate("urban", duration=120, seed=3)], seed=0, epochs=5)
+    assert not paper.page.enabled and "page" not in paper.detect(simulate("urban", duration=10, seed=4))
+
+
+def test_batch_equals_streaming_with_the_page_test(robust_model):
+    trace = simulate("mixed", duration=60, seed=77, attack="dos-actuator:throttle+brake@20s")
+    batch = robust_model.detect(trace)
+    mon = robust_model.monitor()
+    steps = [mon.step(row._asdict()) for row in trace.itertuples(index=False)]
+    assert np.array_equal([v.page for v in steps], batch["page"].to_numpy())
+    assert np.array_equal([int(v.alarm) for v in steps], batch["alarm"].to_numpy())
+    # the test sees the blocked pedal: the Page statistic under attack exceeds anything before it
+    pre = batch["page"][batch["t"] < 20].max()
+    assert batch["page"][batch["t"] >= 20].max() > 2 * pre
+
+
+def test_bad_page_options_are_spec_errors():
+    with pytest.raises(SpecError, match="page"):
+        vids.train([simulate("urban", duration=60, seed=3)], page_drift=-1.0)
+    with pytest.raises(SpecError, match="headroom"):
+        vids.train([simulate("urban", duration=60, seed=3)], page_drift=0.2, page_headroom=0.5)
