@@ -91,8 +91,9 @@ def results_markdown(results: dict) -> str:
         "comes from held-out attack-free training data, which is what a deployment can use.\n",
         "Variants: *paper settings* is the paper's configuration (W_r1 = [1, 0.01, 0] on accel/yaw "
         "rate/speed, gamma 0.04, online learning rate 1e-3, no gating); *robust* is vids's deployable "
-        "profile (innovation gating, speed residual weighted, tuned window and gamma; see "
-        "docs/results.md). Both estimators run under both profiles, so the comparison is like for like. "
+        "profile (innovation gating, speed residual weighted, tuned window and gamma, plus a Page CUSUM "
+        "on the acceleration residual whose alarm is OR-ed in; see docs/results.md). In the sweep only "
+        "the window test's t1 varies; the Page test keeps its calibrated threshold. Both estimators run under both profiles, so the comparison is like for like. "
         "The paper's own numbers (Table 3) exist only for the actuator attack.\n",
     ]
     for name, block in results["attacks"].items():
