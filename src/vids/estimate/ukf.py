@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit
 
 from vids.estimate.linalg import solve_lower_mat, solve_lower_vec
-from vids.estimate.sigma import guarded_cholesky, sigma_points
+from vids.estimate.sigma import guarded_cholesky, sigma_points, unscented_transform
 
 
 #: scratch a :func:`ukf_update` / :func:`kf_update` needs: matrices (n x n) and vector floats
@@ -137,6 +137,20 @@ def finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph):
 
 
 @njit(cache=True)
+def _nothing_present(mask, y_out, S_out):
+    """True when no reading is present; then the innovation is NaN and its covariance 0."""
+    n = mask.shape[0]
+    for a in range(n):
+        if mask[a] != 0.0:
+            return False
+    for a in range(n):
+        y_out[a] = np.nan
+        for b in range(n):
+            S_out[a, b] = 0.0
+    return True
+
+
+@njit(cache=True)
 def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
     """Update for the identity measurement in closed form: ``S = P + R``, ``Pxz = P``.
 
@@ -146,15 +160,7 @@ def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
     the fused monitor kernel uses it to save a Cholesky factorisation per sample.
     ``joseph`` picks the covariance form (see :func:`finish_update`)."""
     n = x.shape[0]
-    present = 0
-    for a in range(n):
-        if mask[a] != 0.0:
-            present += 1
-    if present == 0:
-        for a in range(n):
-            y_out[a] = np.nan
-            for b in range(n):
-                S_out[a, b] = 0.0
+    if _nothing_present(mask, y_out, S_out):
         return 0.0
     S, PxzT = M[5], M[6]
     zp = v[2 * n:3 * n]
@@ -177,31 +183,14 @@ def ukf_update(x, P, z, mask, R, lam, Wm, Wc, y_out, S_out, sig, M, v):
     (:data:`N_VEC`).  Returns the NIS (0 when nothing is present).
     """
     n = x.shape[0]
-    present = 0
-    for a in range(n):
-        if mask[a] != 0.0:
-            present += 1
-    if present == 0:
-        for a in range(n):
-            y_out[a] = np.nan
-            for b in range(n):
-                S_out[a, b] = 0.0
+    if _nothing_present(mask, y_out, S_out):
         return 0.0
     N = 2 * n + 1
     S, PxzT = M[5], M[6]
     zp = v[2 * n:3 * n]
     sigma_points(x, P, lam, sig, M[7], M[8], M[9])  # re-drawn from the prior (filterpy 2.0.0 form)
-    for a in range(n):  # h is the identity: measurement a is state component a
-        s = 0.0
-        for k in range(N):
-            s += Wm[k] * sig[k, a]
-        zp[a] = s
+    unscented_transform(sig, Wm, Wc, R, zp, S)  # h is the identity: measurement a is state component a
     for a in range(n):
-        for b in range(n):
-            s = 0.0
-            for k in range(N):
-                s += Wc[k] * (sig[k, a] - zp[a]) * (sig[k, b] - zp[b])
-            S[a, b] = s + R[a, b]
         for i in range(n):
             s = 0.0
             if mask[a] != 0.0:
