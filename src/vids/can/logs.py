@@ -65,13 +65,11 @@ def read_frames(path: str | os.PathLike) -> Iterator:
     """
     import can
 
+    from vids.trace import require_file
+
     p = Path(path)
-    src = str(p)
     suffix = log_format(p)
-    if not p.exists():
-        raise InputError("no such file", file=src)
-    if p.is_dir():
-        raise InputError("is a directory, not a CAN log", file=src)
+    src = require_file(p, "CAN log")
     if suffix == ".mf4":
         if importlib.util.find_spec("asammdf") is None:
             raise VidsError(f"{src}: reading MF4 needs the optional asammdf package: pip install 'vids[mf4]'")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vids.estimate.linalg import matmul
 from vids.estimate.ukf import identity_update
 
 
@@ -36,12 +37,7 @@ def kf_predict(x, P, F, g, Q, M, v):
         for j in range(n):
             s += F[i, j] * x[j]
         xn[i] = s
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for k in range(n):
-                s += F[i, k] * P[k, j]
-            FP[i, j] = s
+    matmul(F, P, FP)
     for i in range(n):
         x[i] = xn[i]
         for j in range(n):

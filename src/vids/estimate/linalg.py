@@ -1,4 +1,4 @@
-"""Small dense linear algebra for the filter kernels (numba): SPD solve, symmetrise, bound.
+"""Small dense linear algebra for the filter kernels (numba): products, SPD solve, symmetrise, bound.
 
 Symbols: ``S`` a symmetric positive definite matrix, ``B`` right-hand sides,
 ``L``/``T`` scratch matrices (the kernels never allocate in the hot path).
@@ -10,6 +10,30 @@ import numpy as np
 from numba import njit
 
 from vids.estimate.sigma import guarded_cholesky
+
+
+@njit(cache=True)
+def matmul(A, B, out):
+    """``out = A B`` (square n x n; ``out`` must not alias ``A`` or ``B``)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += A[i, k] * B[k, j]
+            out[i, j] = s
+
+
+@njit(cache=True)
+def matmul_atb(A, B, out):
+    """``out = A^T B`` (square n x n; no aliasing)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += A[k, i] * B[k, j]
+            out[i, j] = s
 
 
 @njit(cache=True)

@@ -41,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vids.estimate.linalg import solve_lower_mat, solve_lower_vec
+from vids.estimate.linalg import matmul, matmul_atb, solve_lower_mat, solve_lower_vec
 from vids.estimate.sigma import guarded_cholesky, sigma_points, unscented_transform
 
 
@@ -100,28 +100,16 @@ def finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph):
             s += KT[a, i] * yv[a]
         x[i] += s
     if not joseph:
-        for a in range(n):  # A = S K^T
-            for j in range(n):
-                s = 0.0
-                for b in range(n):
-                    s += S[a, b] * KT[b, j]
-                A[a, j] = s
+        matmul(S, KT, A)  # A = S K^T
+        matmul_atb(KT, A, AP)  # AP = K S K^T
         for i in range(n):
             for j in range(n):
-                s = 0.0
-                for a in range(n):
-                    s += KT[a, i] * A[a, j]
-                P[i, j] -= s
+                P[i, j] -= AP[i, j]
     else:
         for i in range(n):  # A = I - K H
             for j in range(n):
                 A[i, j] = (1.0 if i == j else 0.0) - KT[j, i]
-        for i in range(n):  # AP = (I - K H) P
-            for j in range(n):
-                s = 0.0
-                for k in range(n):
-                    s += A[i, k] * P[k, j]
-                AP[i, j] = s
+        matmul(A, P, AP)  # AP = (I - K H) P
         for i in range(n):
             for j in range(n):
                 s = 0.0

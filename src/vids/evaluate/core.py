@@ -25,7 +25,7 @@ traces; ``null`` where a denominator is zero)::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -59,7 +59,6 @@ class Evaluation:
     oracle: Confusion
     sweep: Sweep
     optimal_events: dict
-    extra: dict = field(default_factory=dict)
 
     @property
     def oracle_f1(self) -> float:
@@ -112,7 +111,6 @@ class Evaluation:
             },
             "always_alarm_f1": self._always_alarm_f1(),
             "best_at_fp_5pct": self._best_at_fp(0.05),
-            **self.extra,
         }
 
 

@@ -27,13 +27,15 @@ import pandas as pd
 
 from vids.trace import COMMANDS, MEASUREMENTS
 
-#: default sensor noise sigmas used when the caller does not pass any
-#: (the embedded simulator's defaults; see :func:`vids.simulate.sensor_sigmas`)
+#: a command changed by more than this counts as changed
 COMMAND_TOL = 0.05
+#: a reading changed by more than this many sensor-noise sigmas counts as changed
 SIGMA_MULT = 5.0
 
 
 def default_sigmas() -> dict[str, float]:
+    """Sensor noise sigmas used when the caller gives none: the embedded simulator's
+    (:func:`vids.simulate.sensor_sigmas`)."""
     from vids.simulate import sensor_sigmas
 
     return dict(sensor_sigmas())

@@ -55,17 +55,22 @@ def norm_array(nz: Normaliser) -> np.ndarray:
 
 
 @njit(cache=True)
+def _clamp_norm(f, norm, i):
+    """Input ``i`` clamped to the training envelope and z-scored."""
+    lo = norm[10 + i]
+    hi = norm[15 + i]
+    if f < lo:
+        f = lo
+    elif f > hi:
+        f = hi
+    return (f - norm[i]) / norm[5 + i]
+
+
+@njit(cache=True)
 def normalise_inputs(feats, norm, z):
     """Clamp the raw five inputs to the envelope and z-score them into ``z``."""
     for i in range(5):
-        f = feats[i]
-        lo = norm[10 + i]
-        hi = norm[15 + i]
-        if f < lo:
-            f = lo
-        elif f > hi:
-            f = hi
-        z[i] = (f - norm[i]) / norm[5 + i]
+        z[i] = _clamp_norm(feats[i], norm, i)
 
 
 @njit(cache=True)
@@ -92,15 +97,6 @@ def learned_transition(x, pedal, steer, theta, hidden, norm, yaw, dt, lead, feat
     out[2] = a + (a_lead - a) / lead
 
 
-@njit(cache=True)
-def _clamp_norm(f, norm, i):
-    lo = norm[10 + i]
-    hi = norm[15 + i]
-    if f < lo:
-        f = lo
-    elif f > hi:
-        f = hi
-    return (f - norm[i]) / norm[5 + i]
 
 
 @njit(cache=True)

@@ -143,7 +143,7 @@ def reproduce(out_dir: str | Path, protocol: Protocol = FULL) -> dict:
     data["results"]["timing"]["figures_s"] = time.perf_counter() - t0
     data["results"]["figures"] = [f.name for f in figures]
     data["results"] = _clean(data["results"])
-    text = json.dumps(data["results"], indent=2, allow_nan=False, default=_json_default)
+    text = json.dumps(data["results"], indent=2, allow_nan=False)
     atomic_write(out / "results.json", lambda p: p.write_text(text))
     md = results_markdown(data["results"])
     atomic_write(out / "results.md", lambda p: p.write_text(md))
@@ -161,11 +161,3 @@ def _clean(o):
     if isinstance(o, np.integer):
         return int(o)
     return o
-
-
-def _json_default(o):
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return None if not np.isfinite(o) else float(o)
-    raise TypeError(type(o).__name__)

@@ -33,6 +33,23 @@ def _kind(path: Path) -> str:
     raise InputError(f"unknown trace format {suffix!r}: use .csv or .parquet", file=str(path))
 
 
+def require_file(path: str | os.PathLike, what: str) -> str:
+    """``str(path)`` if it names an existing file; else an :class:`InputError` ("no such
+    file", or "is a directory, not a ``what``").
+
+    >>> require_file(".", "trace file")
+    Traceback (most recent call last):
+    ...
+    vids.errors.InputError: .: is a directory, not a trace file
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputError("no such file", file=str(p))
+    if p.is_dir():
+        raise InputError(f"is a directory, not a {what}", file=str(p))
+    return str(p)
+
+
 def read_table(path: str | os.PathLike) -> pd.DataFrame:
     """Read a CSV or Parquet table without schema checks; format errors are InputError."""
     return _read_table(path)[0]
@@ -45,12 +62,8 @@ def _read_table(path: str | os.PathLike) -> tuple[pd.DataFrame, list[int] | None
     error found after blank lines were skipped still points at the right line.
     """
     p = Path(path)
-    src = str(p)
     kind = _kind(p)
-    if not p.exists():
-        raise InputError("no such file", file=src)
-    if p.is_dir():
-        raise InputError("is a directory, not a trace file", file=src)
+    src = require_file(p, "trace file")
     try:
         size = p.stat().st_size
     except OSError as exc:
