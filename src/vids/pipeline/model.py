@@ -136,6 +136,9 @@ class Model:
     lateral_threshold: float = float("inf")
     #: the kinematic test's threshold (m/s^2; inf when off; :mod:`vids.detect.isolate`)
     kinematic_threshold: float = float("inf")
+    #: the stuck-reading test's limits (samples, per reading speed, yaw rate, accel; 0: none; empty when off;
+    #: :mod:`vids.detect.stuck`)
+    stuck_limits: tuple = ()
 
     # -- thresholds -------------------------------------------------------------------------
     def threshold(self, method: str = DEFAULT_METHOD) -> float:
@@ -300,6 +303,12 @@ class Model:
             kin = (codes & KINEMATIC) != 0
             table["kinematic_alarm"] = kin.astype(np.int8)
             table["alarm"] = (table["alarm"].to_numpy() | kin).astype(np.int8)
+        stuck = self.stuck_codes(trace, out, method)
+        if stuck is not None:  # a reading stuck at one value names itself: the strongest evidence of all
+            hit = stuck != 0
+            table["stuck_alarm"] = hit.astype(np.int8)
+            table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
+            codes = np.where(hit, (codes & KINEMATIC) | stuck, codes)
         names = {c: suspect_names(int(c)) for c in np.unique(codes)}
         table.insert(table.columns.get_loc("bridged") + 1, "suspect", [names[c] for c in codes])
         return table
@@ -348,6 +357,25 @@ class Model:
                     np.ascontiguousarray(z_response, dtype=np.float64),
                     np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
                     self.sample_interval, window, limit, self.kinematic_for(method), codes)
+        return codes
+
+    def stuck_for(self, method: str = DEFAULT_METHOD):
+        """The stuck-reading test's limits for ``method`` (the learned estimator only), or None when off."""
+        if method != "ukf-mlp" or len(self.stuck_limits) != 3 or not any(self.stuck_limits):
+            return None
+        return np.asarray(self.stuck_limits, dtype=np.float64)
+
+    def stuck_codes(self, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
+        """Suspect bits of the readings stuck at their limit per sample (:mod:`vids.detect.stuck`), or None."""
+        limits = self.stuck_for(method)
+        if limits is None:
+            return None
+        from vids.detect.stuck import stuck_run
+
+        readings = np.ascontiguousarray(trace[["speed", "yaw_rate", "accel"]].to_numpy(dtype=np.float64))
+        codes = np.zeros(len(out), dtype=np.int64)
+        stuck_run(np.full((3, 2), np.nan), limits, np.ascontiguousarray(out[:, K.O_X]), readings,
+                  np.ascontiguousarray(out[:, K.O_RESET] != 0.0), codes)
         return codes
 
     def kinematic_for(self, method: str = DEFAULT_METHOD) -> float:

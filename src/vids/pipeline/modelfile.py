@@ -154,6 +154,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "response": _response_header(model),
         "lateral": _response_header(model, lateral=True),
         "kinematic_threshold": model.kinematic_threshold,
+        "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},
         "arrays_sha256": arrays_sha256,
     })
@@ -168,6 +169,17 @@ def _response_header(model: Model, lateral: bool = False):
             "bins": r.bins.tolist(), "n_gears": r.n_gears, "hidden_mean": r.hidden_mean,
             "hidden_scale": r.hidden_scale, "target": r.target.tolist(),
             **{k: getattr(r, k).tolist() for k in _RESPONSE_VECTORS}}
+
+
+def _stuck(src, header) -> tuple:
+    """The stuck-reading test's limits (empty: off; null or absent in the header, as files before it)."""
+    v = header.get("stuck_limits")
+    if v is None:
+        return ()
+    if (not isinstance(v, list) or len(v) != 3
+            or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= 100000 for x in v)):
+        _fail(src, f"stuck_limits must be a list of 3 integers from 0 to 100000 or null, got {v!r}")
+    return tuple(float(x) for x in v)
 
 
 def _kinematic(src, header) -> float:
@@ -494,4 +506,5 @@ def _build(src, header, arrays) -> Model:
                  _number(src, header, "max_gap", positive=True), dict(training or {}),
                  gating=gating, profile=profile, page=page, channels=tuple(c for c in known if c in channels),
                  response=response, response_config=response_config, response_threshold=response_h,
-                 kinematic_threshold=_kinematic(src, header), lateral=lateral, lateral_threshold=lateral_h)
+                 kinematic_threshold=_kinematic(src, header), lateral=lateral, lateral_threshold=lateral_h,
+                 stuck_limits=_stuck(src, header))

@@ -26,6 +26,7 @@ from vids.estimate.gating import gated_names
 from vids.detect.isolate import KINEMATIC as _KINEMATIC
 from vids.detect.isolate import suspect_names, suspect_step, with_lateral
 from vids.detect.page import page_cap, page_step
+from vids.detect.stuck import stuck_step
 from vids.pipeline import kernel as K
 
 _NAN = float("nan")
@@ -117,6 +118,8 @@ class Monitor:
         self._kin_h = model.kinematic_for(method)
         self._iso_ring = np.zeros((self._iso_window + 1, 2))
         self._iso_state = np.zeros(_ISO)
+        self._stuck_limits = model.stuck_for(method)
+        self._stuck = np.full((3, 2), np.nan)
 
     @property
     def threshold(self) -> float:
@@ -154,6 +157,7 @@ class Monitor:
             self._lateral.reset()
         self._iso_ring[:] = 0.0
         self._iso_state[:] = 0.0
+        self._stuck[:] = np.nan
 
     def step(self, sample: Mapping[str, float]) -> Verdict:
         """Process one sample: a mapping with ``t`` and any of the trace columns.
@@ -203,6 +207,14 @@ class Monitor:
                                      o[K.O_RESET] != 0.0)
             if float(lat[4]) != 0.0:
                 code = with_lateral(code, True)
+                alarm = True
+        if self._stuck_limits is not None:
+            if o[K.O_RESET] != 0.0:
+                self._stuck[:, 0] = _NAN
+                self._stuck[:, 1] = 0.0
+            stuck = stuck_step(self._stuck, self._stuck_limits, o[K.O_X], values[3], values[4], values[5])
+            if stuck:
+                code = (code & _KINEMATIC) | stuck
                 alarm = True
         if code & _KINEMATIC:
             alarm = True

@@ -39,6 +39,8 @@ A profile is a named set of training keywords; keywords given to
     the commands of the last second, the speed and the gear when logged, never from the
     measured acceleration; a Page CUSUM on its normalised residual;
   * the kinematic test (:mod:`vids.detect.isolate`): speed and accelerometer must agree;
+  * the stuck-reading test (:mod:`vids.detect.stuck`): a reading that repeats one value exactly
+    for longer than attack-free driving ever did, while the car moves;
   * thresholds cross-fitted on held-out folds (:mod:`vids.pipeline.crosscal`);
   * ``lateral`` (the same response test on the yaw rate from the steering) is available but
     off: on the sedan it found a 0.05 rad/s yaw-rate bias and a 0.06 steering bias in 8 of 8
@@ -89,7 +91,7 @@ PROFILES: dict[str, Profile] = {
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                           "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
-                          "kinematic": True, "lateral": False,
+                          "kinematic": True, "lateral": False, "stuck": True,
                       }),
 }
 

@@ -86,6 +86,7 @@ _KEYS = {
     "response_headroom": ("response", "headroom"), "response_hidden": ("response", "hidden"),
     "response_epochs": ("response", "max_epochs"), "response_cross_fit": ("response", "cross_fit"),
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
+    "stuck": ("kinematic", None),
 }
 
 
@@ -355,6 +356,14 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
                                      calibration)
         say(f"kinematic test: threshold {model.kinematic_threshold:.4g} m/s^2")
+    if settings.get("stuck"):
+        from vids.detect.stuck import READINGS, stuck_limits
+
+        watched = [c for c in READINGS if c != "yaw_rate" or c in model.channels]  # an absent one reads 0
+        limits, record = stuck_limits([tr for _, tr in loaded], dt, det_cfg.false_alarms_per_hour, watched)
+        calibration["ukf-mlp/stuck"] = record
+        model = replace(model, stuck_limits=tuple(float(v) for v in limits))
+        say("stuck-reading test: limits %s samples" % ", ".join(f"{n} {int(v)}" for n, v in zip(READINGS, limits)))
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
               else f"{det_cfg.false_alarms_per_hour:g} false alarm(s) per hour")
