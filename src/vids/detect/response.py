@@ -79,8 +79,6 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     z = (e - st[0]) / sigma
     st[1] += 1.0
     a = max(cfg[C_ALPHA], 1.0 / st[1])
-    if sigma > unit:  # a residual the model itself is unsure of (a transient) says little about the offset:
-        a *= (unit / sigma) ** 2  # its weight falls with its variance, as a Kalman gain's would
     step = e - st[0]
     if abs(z) >= cfg[C_GATE]:  # beyond the gate the offset follows ten times slower: not learned from a pulse,
         a *= SLOW_FACTOR  # yet a lasting change of the normal (a new load, a recalibrated sensor) is, in time;
