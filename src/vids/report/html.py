@@ -55,7 +55,7 @@ INCIDENT_GAP_S = 1.0
 MAX_INCIDENTS = 500
 
 COLORS = {"alarm": "rgba(214,39,40,0.25)", "attack": "rgba(255,160,0,0.18)"}
-TESTS = ("window", "page", "response")
+TESTS = ("window", "page", "response", "kinematic", "stuck")
 PALETTE = ("#1f77b4", "#2ca02c", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22")
 
 
@@ -144,11 +144,13 @@ def display_indices(y: np.ndarray, buckets: int = BUCKETS, keep: np.ndarray | No
 
 
 def alarms_by_test(verdicts: pd.DataFrame, th: Thresholds) -> dict[str, np.ndarray]:
-    """Which test alarmed on each sample: ``window`` (recomputed from ``s1``, ``s2``), ``page``, ``response``."""
+    """Which test alarmed on each sample: ``window`` (recomputed from ``s1``, ``s2``), ``page``, ``response``,
+    ``kinematic``, ``stuck``."""
     alarm = verdicts["alarm"].to_numpy() != 0
     out = {}
     others = np.zeros(len(verdicts), bool)
-    for name, col in (("page", "page_alarm"), ("response", "response_alarm")):
+    for name, col in (("page", "page_alarm"), ("response", "response_alarm"), ("kinematic", "kinematic_alarm"),
+                      ("stuck", "stuck_alarm")):
         if col in verdicts.columns:
             out[name] = verdicts[col].to_numpy() != 0
             others |= out[name]
@@ -179,6 +181,8 @@ def incidents(verdicts: pd.DataFrame, th: Thresholds, gap_s: float = INCIDENT_GA
         tests = [name for name in TESTS if name in by_test and by_test[name][a:b].any()]
         peaks = []
         for name in tests:
+            if name not in stats:  # a test without a statistic column (kinematic, stuck)
+                continue
             label, values, h, hname = stats[name]
             peaks.append(f"{label} {np.nanmax(np.asarray(values, float)[a:b]):.4g} ({hname} {h:.4g})")
         names = "+".join(tests)

@@ -1,0 +1,77 @@
+"""The stuck-reading test (vids.detect.stuck): calibration, kernel, and its place in the verdicts."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from _plant import drive, trained_model
+from vids.detect.stuck import MAX_HOLD_S, MIN_LIMIT, repeat_runs, stuck_limit, stuck_run
+
+
+@given(st.lists(st.integers(0, 3), min_size=1, max_size=200))
+@settings(max_examples=60, deadline=None)
+def test_runs_add_up_to_the_repeats(values):
+    v = np.array(values, dtype=float)
+    runs = repeat_runs(v, np.ones(len(v), bool))
+    assert runs.sum() == int((v[1:] == v[:-1]).sum())
+    assert (runs >= 1).all()
+
+
+def test_limit_follows_the_geometric_tail_and_stays_beyond_the_longest_run():
+    rng = np.random.default_rng(0)
+    q = 0.4  # a run goes on with probability q
+    runs = rng.geometric(1 - q, size=20000)
+    n = 72000
+    lim = stuck_limit(runs, n, 0.05, 1.0)
+    assert lim >= runs.max() + 2
+    # the modelled alarms per hour at that limit are within the budget, one sample less is not
+    lam = len(runs) / n
+    per_hour = lambda L: 3600 / 0.05 * lam * q ** (L - 1)  # noqa: E731
+    assert per_hour(lim) <= 0.1 * 1.5  # q estimated from the sample: some slack
+    assert stuck_limit(np.array([], dtype=int), n, 0.05, 1.0) == MIN_LIMIT
+    # a signal that holds its value for seconds by design gets no test
+    assert stuck_limit(np.full(100, int(MAX_HOLD_S / 0.05) + 5), n, 0.05, 1.0) == 0
+
+
+def test_kernel_counts_only_while_moving_and_forgets_at_a_reset():
+    n = 30
+    readings = np.column_stack([10 + 0.1 * np.arange(n), np.zeros(n), np.r_[np.linspace(0, 1, 10), np.zeros(20)]])
+    speed_hat = np.full(n, 10.0)
+    speed_hat[20:] = 0.5  # parked from sample 20: no evidence
+    resets = np.zeros(n, bool)
+    resets[0] = True
+    out = np.zeros(n, dtype=np.int64)
+    stuck_run(np.full((3, 2), np.nan), np.array([3.0, 0.0, 3.0]), speed_hat, readings, resets, out)
+    assert (out[:13] == 0).all() and (out[13:20] == 4).all() and (out[20:] == 0).all()
+    resets[16] = True
+    stuck_run(np.full((3, 2), np.nan), np.array([3.0, 0.0, 3.0]), speed_hat, readings, resets, out)
+    assert (out[16:19] == 0).all() and out[19] == 4
+
+
+@pytest.mark.parametrize("spec,name", [({"sensor_attack": ("accel",)}, "accel"),
+                                       ({"sensor_attack": ("speed",)}, "speed")])
+def test_a_zeroed_reading_is_caught_named_and_streams_as_batch(spec, name):
+    model = trained_model(profile="robust")
+    assert model.stuck_limits[0] > 0 and model.stuck_limits[2] > 0
+    tr = drive(40.0, seed=32, pwm={"start": 10.0}, **spec)
+    v = model.detect(tr)
+    hit = v["stuck_alarm"] == 1
+    moving = tr["true_speed"].to_numpy() > 2.0
+    on = (v["attack"] == 1).to_numpy()
+    assert hit[~on].sum() == 0  # never outside the attack
+    assert hit[on & moving].mean() > 0.5  # most of each moving pulse, after the limit
+    assert (v.loc[hit, "suspect"] == name).all()
+    mon = model.monitor()
+    steps = [mon.step(r) for r in tr.to_dict("records")]
+    assert [s.suspect for s in steps] == v["suspect"].tolist()
+    assert [s.alarm for s in steps] == v["alarm"].astype(bool).tolist()
+
+
+def test_saved_model_keeps_its_limits(tmp_path):
+    from vids.pipeline import load_model
+
+    model = trained_model(profile="robust")
+    model.save(tmp_path / "m.vids")
+    assert load_model(tmp_path / "m.vids").stuck_limits == model.stuck_limits
+    assert trained_model().stuck_limits == ()  # the paper's profile has no such test
