@@ -75,3 +75,19 @@ def test_saved_model_keeps_its_limits(tmp_path):
     model.save(tmp_path / "m.vids")
     assert load_model(tmp_path / "m.vids").stuck_limits == model.stuck_limits
     assert trained_model().stuck_limits == ()  # the paper's profile has no such test
+
+
+def test_a_speed_step_is_caught_at_its_onset_by_the_step_test():
+    model = trained_model(profile="robust")
+    assert np.isfinite(model.step_threshold)
+    tr = drive(40.0, seed=33)
+    v0 = model.detect(tr)
+    assert v0["step_alarm"].sum() == 0
+    on = tr["t"].to_numpy() >= 20.0
+    tr.loc[on, "speed"] += 1.0  # a spoofed 1 m/s offset switched on at 20 s
+    v = model.detect(tr)
+    first = v["t"].to_numpy()[v["step_alarm"].to_numpy() == 1]
+    assert len(first) and 20.0 <= first[0] <= 20.3
+    assert "speed" in v.loc[v["step_alarm"] == 1, "suspect"].iloc[0]
+    mon = model.monitor()
+    assert [mon.step(r).alarm for r in tr.to_dict("records")] == v["alarm"].astype(bool).tolist()

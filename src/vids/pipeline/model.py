@@ -139,6 +139,8 @@ class Model:
     #: the stuck-reading test's limits (samples, per reading speed, yaw rate, accel; 0: none; empty when off;
     #: :mod:`vids.detect.stuck`)
     stuck_limits: tuple = ()
+    #: the step test's threshold (m/s^2; inf when off; :mod:`vids.detect.step`)
+    step_threshold: float = float("inf")
 
     # -- thresholds -------------------------------------------------------------------------
     def threshold(self, method: str = DEFAULT_METHOD) -> float:
@@ -296,6 +298,10 @@ class Model:
         res = self._response_test(table, trace, out, method, "response")
         e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
         lateral = self._response_test(table, trace, out, method, "lateral")
+        step = self.step_alarms(trace, out, method)
+        if step is not None:
+            table["step_alarm"] = step.astype(np.int8)
+            table["alarm"] = (table["alarm"].to_numpy() | step).astype(np.int8)
         codes = self.suspect_codes(trace, out, table["alarm"].to_numpy(), e_response, z_response, method)
         if lateral is not None:
             codes = np.array([with_lateral(int(c), h != 0.0) for c, h in zip(codes, lateral[:, 4])], dtype=np.int64)
@@ -358,6 +364,31 @@ class Model:
                     np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
                     self.sample_interval, window, limit, self.kinematic_for(method), codes)
         return codes
+
+    def step_settings(self, method: str = DEFAULT_METHOD):
+        """``(window, limit, threshold, hold)`` of the step test for ``method`` (learned estimator only), or None."""
+        from vids.detect.isolate import kinematic_limit
+        from vids.detect.step import hold_samples, step_window
+
+        if method != "ukf-mlp" or not np.isfinite(self.step_threshold):
+            return None
+        w = step_window(self.sample_interval)
+        limit = kinematic_limit(self.methods[method].measurement_noise, w, self.sample_interval)
+        return w, limit, float(self.step_threshold), hold_samples(self.sample_interval)
+
+    def step_alarms(self, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
+        """The step test's alarm per sample (:mod:`vids.detect.step`), or None when off."""
+        cfg = self.step_settings(method)
+        if cfg is None:
+            return None
+        from vids.detect.step import STATE_SIZE, step_run
+
+        w, limit, h, hold = cfg
+        hit = np.zeros(len(out), dtype=np.bool_)
+        step_run(np.zeros((w + 1, 2)), np.zeros(STATE_SIZE), trace["speed"].to_numpy(dtype=np.float64),
+                 trace["accel"].to_numpy(dtype=np.float64), np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
+                 self.sample_interval, w, limit, h, hold, hit)
+        return hit
 
     def stuck_for(self, method: str = DEFAULT_METHOD):
         """The stuck-reading test's limits for ``method`` (the learned estimator only), or None when off."""

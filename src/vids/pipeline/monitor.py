@@ -26,6 +26,8 @@ from vids.estimate.gating import gated_names
 from vids.detect.isolate import KINEMATIC as _KINEMATIC
 from vids.detect.isolate import suspect_names, suspect_step, with_lateral
 from vids.detect.page import page_cap, page_step
+from vids.detect.step import STATE_SIZE as _STEP_STATE
+from vids.detect.step import step_step
 from vids.detect.stuck import stuck_step
 from vids.pipeline import kernel as K
 
@@ -119,6 +121,10 @@ class Monitor:
         self._iso_ring = np.zeros((self._iso_window + 1, 2))
         self._iso_state = np.zeros(_ISO)
         self._stuck_limits = model.stuck_for(method)
+        self._step = model.step_settings(method)
+        if self._step is not None:
+            self._step_ring = np.zeros((self._step[0] + 1, 2))
+            self._step_state = np.zeros(_STEP_STATE)
         self._stuck = np.full((3, 2), np.nan)
 
     @property
@@ -158,6 +164,9 @@ class Monitor:
         self._iso_ring[:] = 0.0
         self._iso_state[:] = 0.0
         self._stuck[:] = np.nan
+        if self._step is not None:
+            self._step_ring[:] = 0.0
+            self._step_state[:] = 0.0
 
     def step(self, sample: Mapping[str, float]) -> Verdict:
         """Process one sample: a mapping with ``t`` and any of the trace columns.
@@ -198,6 +207,11 @@ class Monitor:
             alarm = alarm or float(res[4]) != 0.0
             response = float(res[3])
             e_response, z_response = float(res[0]), float(res[2])
+        if self._step is not None:
+            w, limit, h, hold = self._step
+            if step_step(self._step_ring, self._step_state, values[3], values[5], self.model.sample_interval, w,
+                         limit, h, hold, o[K.O_RESET] != 0.0):
+                alarm = True
         ny = [abs(o[K.O_R + i]) / math.sqrt(o[K.O_S + i]) if o[K.O_S + i] > 0 else _NAN for i in range(3)]
         code = suspect_step(self._iso_ring, self._iso_state, bool(alarm), int(o[K.O_GATED]), values[3], values[5],
                             ny[0], ny[1], ny[2], e_response, z_response, self.model.sample_interval, self._iso_window, self._iso_limit,

@@ -86,7 +86,7 @@ _KEYS = {
     "response_headroom": ("response", "headroom"), "response_hidden": ("response", "hidden"),
     "response_epochs": ("response", "max_epochs"), "response_cross_fit": ("response", "cross_fit"),
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
-    "stuck": ("kinematic", None),
+    "stuck": ("kinematic", None), "step": ("kinematic", None),
 }
 
 
@@ -356,6 +356,10 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
                                      calibration)
         say(f"kinematic test: threshold {model.kinematic_threshold:.4g} m/s^2")
+    if settings.get("step"):
+        model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
+                                     calibration, step=True)
+        say(f"step test: threshold {model.step_threshold:.4g} m/s^2")
     if settings.get("stuck"):
         from vids.detect.stuck import READINGS, stuck_limits
 
@@ -387,11 +391,10 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     return model
 
 
-def _with_kinematic_test(model, loaded, dt, det_cfg, headroom: float, calibration: dict):
-    """The model with the kinematic test (:mod:`vids.detect.isolate`) calibrated on the attack-free segments."""
+def _kinematic_pieces(loaded, dt, window: int, limit: float):
+    """:math:`|\\kappa - b|` at ``window`` over every attack-free segment, after the warm-up."""
     from vids.detect.isolate import kinematic_statistics
 
-    window, limit = model.isolation()
     warm = max(int(round(WARMUP_S / dt)), window + 1)
     pieces = []
     for _, tr in loaded:
@@ -403,10 +406,26 @@ def _with_kinematic_test(model, loaded, dt, det_cfg, headroom: float, calibratio
                 resets = np.zeros(len(rows), bool)
                 resets[0] = True
                 pieces.append(kinematic_statistics(tr.iloc[rows], resets, dt, window, limit)[warm:])
+    return pieces
+
+
+def _with_kinematic_test(model, loaded, dt, det_cfg, headroom: float, calibration: dict, step: bool = False):
+    """The model with the kinematic test (:mod:`vids.detect.isolate`) calibrated on the attack-free segments;
+    ``step``: the step test instead (the same check at the short window, :mod:`vids.detect.step`)."""
+    if step:
+        from vids.detect.isolate import kinematic_limit
+        from vids.detect.step import step_window
+
+        window = step_window(dt)
+        limit = kinematic_limit(model.methods["ukf-mlp"].measurement_noise, window, dt)
+    else:
+        window, limit = model.isolation()
+    pieces = _kinematic_pieces(loaded, dt, window, limit)
     cal = calibrate(pieces, [np.ones_like(p) for p in pieces], 0.0, dt, det_cfg.false_alarms_per_hour,
                     det_cfg.false_alarm_rate)
-    calibration["ukf-mlp/kinematic"] = {**cal.to_dict(), "headroom": headroom}
-    return replace(model, kinematic_threshold=max(headroom * cal.threshold, limit))
+    calibration["ukf-mlp/step" if step else "ukf-mlp/kinematic"] = {**cal.to_dict(), "headroom": headroom}
+    h = max(headroom * cal.threshold, limit)
+    return replace(model, **{"step_threshold" if step else "kinematic_threshold": h})
 
 
 def _calibration_stats(model: Model, method: str, loaded, pairs, masks, dt, data: str):

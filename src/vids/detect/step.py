@@ -1,0 +1,80 @@
+r"""The step test: the kinematic check over a short window, for a reading that jumps.
+
+The kinematic check of :mod:`vids.detect.isolate` compares the speed's change with the
+accelerometer over :data:`~vids.detect.isolate.WINDOW_S` (1 s): right for slow
+disagreements (an accelerometer bias, a frozen reading in a manoeuvre), but a step
+``b`` in the speed reading (a spoofed offset switched on) shows in it only as
+:math:`b / W` for one window.  Over :data:`WINDOW_S` (0.3 s) the same step is
+:math:`b / 0.3` -- a 1 m/s step is 3.3 m/s^2 of acceleration that the accelerometer did
+not feel -- while the noise of the difference quotient grows more slowly (the
+accelerometer's lag and the grade dominate it, not the speed sensor's noise).
+
+The statistic is :math:`|\kappa_k - b_k|` of :func:`vids.detect.isolate.kinematic_step` at
+this window, with its own slow offset; the alarm is on while it exceeds a threshold
+calibrated on attack-free driving (:func:`vids.train`) and holds
+:data:`~vids.detect.isolate.HOLD_S` after the evidence, so that one step is one alarm.
+
+Examples
+--------
+A 1 m/s step in the speed reading at 20 Hz, the accelerometer reading a steady 1 m/s^2:
+
+>>> n = 40; speed = 10 + 0.05 * np.arange(n); speed[20:] += 1.0
+>>> hit = np.zeros(n, np.bool_)
+>>> step_run(np.zeros((7, 2)), np.zeros(5), speed, np.ones(n), np.r_[True, np.zeros(n - 1, np.bool_)],
+...          0.05, 6, 0.2, 1.5, 10, hit)
+>>> int(np.flatnonzero(hit)[0]), bool(hit[:20].any())
+(20, False)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from vids.detect.isolate import HOLD_S, STATE_SIZE as _KIN_STATE, kinematic_statistics, kinematic_step
+
+#: the step test's window (s)
+WINDOW_S = 0.3
+#: its state: the kinematic check's, then samples since the evidence
+STATE_SIZE = _KIN_STATE + 1
+
+
+def step_window(dt: float) -> int:
+    """The window in samples at interval ``dt`` (at least 2).
+
+    >>> step_window(0.05), step_window(0.1)
+    (6, 3)
+    """
+    return max(2, int(np.floor(WINDOW_S / dt + 0.5)))
+
+
+def hold_samples(dt: float) -> int:
+    """:data:`~vids.detect.isolate.HOLD_S` in samples."""
+    return int(np.floor(HOLD_S / dt + 0.5))
+
+
+def step_statistics(trace, resets, dt: float, limit: float) -> np.ndarray:
+    """:math:`|\\kappa_k - b_k|` at the step window over a trace (NaN where it cannot be formed)."""
+    return kinematic_statistics(trace, resets, dt, step_window(dt), limit)
+
+
+@njit(cache=True)
+def step_step(ring, st, speed, accel, dt, window, limit, threshold, hold, reset):
+    """One sample of the step test; ``st`` :data:`STATE_SIZE` (mutated); returns the alarm."""
+    if reset:
+        for i in range(st.shape[0]):
+            st[i] = 0.0
+        st[STATE_SIZE - 1] = 1e9
+    dev = kinematic_step(ring, st, speed, accel, dt, window, limit)
+    if np.isfinite(dev) and abs(dev) > threshold:
+        st[STATE_SIZE - 1] = 0.0
+    else:
+        st[STATE_SIZE - 1] += 1.0
+    return st[STATE_SIZE - 1] <= hold
+
+
+@njit(cache=True)
+def step_run(ring, st, speed, accel, resets, dt, window, limit, threshold, hold, out):
+    """:func:`step_step` over a trace into ``out`` (bool)."""
+    for k in range(speed.shape[0]):
+        out[k] = step_step(ring, st, speed[k], accel[k], dt, window, limit, threshold, hold, resets[k])
