@@ -91,3 +91,25 @@ def test_a_speed_step_is_caught_at_its_onset_by_the_step_test():
     assert "speed" in v.loc[v["step_alarm"] == 1, "suspect"].iloc[0]
     mon = model.monitor()
     assert [mon.step(r).alarm for r in tr.to_dict("records")] == v["alarm"].astype(bool).tolist()
+
+
+def test_automatic_drive_pauses_the_pedal_based_tests_in_batch_and_stream():
+    from dataclasses import replace
+
+    from vids.detect.automatic import automatic_mask
+
+    model = replace(trained_model(profile="robust"), automatic_torque=5.0)
+    tr = drive(40.0, seed=34, actuator_attack=("throttle", "brake"), pwm={"start": 5.0})
+    tr["motor_torque"] = 40.0 * tr["throttle"] - 10.0  # a torque log that follows the pedal ...
+    cruise = (tr["t"] >= 20.0) & (tr["t"] < 30.0)
+    tr.loc[cruise, "throttle"] = 0.0  # ... but from 20 s to 30 s the pedal rests while the motor drives
+    tr.loc[cruise, "motor_torque"] = 25.0
+    auto = automatic_mask(tr, 5.0, model.sample_interval)
+    assert auto[cruise.to_numpy()].all() and not auto[tr["t"].to_numpy() < 19.9].any()
+    v = model.detect(tr)
+    assert (v["automatic"].to_numpy() == auto).all()
+    assert v.loc[auto, "page_alarm"].sum() == 0
+    assert v.loc[~auto, "alarm"].sum() > 0  # the blocked pedal outside the cruise is still seen
+    mon = model.monitor()
+    assert [mon.step(r).alarm for r in tr.to_dict("records")] == v["alarm"].astype(bool).tolist()
+    assert model.detect(tr.drop(columns="motor_torque"))["alarm"].sum() >= v["alarm"].sum() - 5

@@ -11,6 +11,7 @@ from _plant import drive, trained_model
 import vids
 from vids.errors import InputError, ModelFileError, SpecError
 from vids.estimate.gating import GATE_BITS
+from vids.pipeline import kernel as K
 from vids.pipeline.modelfile import load_model
 
 
@@ -60,12 +61,25 @@ def test_adaptation_changes_weights_only_when_on():
     tr = drive(20.0, seed=22)
     for adapt in (True, False):
         mon = model.monitor(adapt=adapt)
+        assert mon._cfg[K.C_ADAPT] == float(adapt)  # the kernel's adaptation flag
         for r in tr.to_dict("records"):
             mon.step(r)
         moved = np.abs(mon.weights - model.theta).max()
         assert (moved > 0) == adapt
         assert moved <= len(tr) * model.adapt.learning_rate / 2  # each step moves a weight by <= lr/2
-    assert model.monitor(method="kf-physics", adapt=True)._cfg[0] == 1  # the baseline has no MLP to adapt
+
+
+def test_the_baseline_never_adapts():
+    """kf-physics has no MLP to adapt: asking for adaptation leaves the kernel's flag off and the weights still."""
+    model = trained_model()
+    tr = drive(20.0, seed=22)
+    mon = model.monitor(method="kf-physics", adapt=True)
+    assert mon._cfg[K.C_METHOD] == K.KF_PHYSICS
+    assert mon._cfg[K.C_ADAPT] == 0.0
+    assert model.kernel_config("kf-physics", adapt=True)[0][K.C_ADAPT] == 0.0
+    for r in tr.to_dict("records"):
+        mon.step(r)
+    assert np.array_equal(mon.weights, model.theta)
 
 
 def test_save_load_round_trip(tmp_path):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from vids.progress import progress_bar
+
 
 def register(subparsers, name: str) -> None:
     p = subparsers.add_parser(
@@ -41,21 +43,72 @@ def run(args: argparse.Namespace) -> int:
 
     if args.threads is not None and args.threads < 1:
         raise SpecError(f"--threads must be >= 1, got {args.threads}")
-    n_vehicles = [0]
-
-    def progress(done: int, total: int, rows: list) -> None:
-        for r in rows:
-            if r["error"]:
-                print(f"vids fleet: error: vehicle {r['vehicle']}: {r['error']}", file=sys.stderr, flush=True)
-        n_vehicles[0] += len(rows)
-        print(f"batch {done}/{total} done ({n_vehicles[0]} vehicle{'' if n_vehicles[0] == 1 else 's'} so far)",
-              file=sys.stderr, flush=True)
-
     settings = Settings(args.method, args.threshold, False if args.no_adapt else None)
-    summary = detect_dataset(args.model, args.inputs, args.output, batch=args.batch, dask=args.dask,
-                             settings=settings, threads=args.threads, progress=progress)
+    report = BatchReport()
+    try:
+        summary = detect_dataset(args.model, args.inputs, args.output, batch=args.batch, dask=args.dask,
+                                 settings=settings, threads=args.threads, progress=report)
+    finally:
+        report.close()
     failed = int((summary["error"] != "").sum())
     ok = summary[summary["error"] == ""]
     print(f"vehicles {len(summary)} ({failed} failed), samples {int(ok['samples'].sum())}, "
           f"alarms {int(ok['alarms'].sum())}, incidents {int(ok['incidents'].sum())}; wrote {args.output}")
     return 2 if failed else 0
+
+
+def batch_line(done: int, total: int, vehicles: int) -> str:
+    """The stderr line after a batch when no progress bar is shown.
+
+    >>> batch_line(2, 3, 1)
+    'batch 2/3 done (1 vehicle so far)'
+    """
+    return f"batch {done}/{total} done ({vehicles} vehicle{'' if vehicles == 1 else 's'} so far)"
+
+
+class BatchReport:
+    """The ``progress`` callback of :func:`vids.fleet.run.detect_dataset` for the command.
+
+    Every failed vehicle gets an error line on stderr.  On a terminal a bar counts the
+    batches (and the vehicles done); elsewhere (a pipe, a log) one :func:`batch_line` per
+    batch, as without the bar.  ``enabled`` forces the bar on or off (default: a terminal).
+
+    >>> report = BatchReport(enabled=False)
+    >>> report(0, 2, [])
+    >>> report(1, 2, [{"vehicle": "a", "error": ""}])  # stderr: batch 1/2 done (1 vehicle so far)
+    >>> report.vehicles
+    1
+    >>> report.close()
+    """
+
+    def __init__(self, enabled: bool | None = None):
+        self.enabled = enabled
+        self.vehicles = 0
+        self.bar = None
+
+    def __call__(self, done: int, total: int, rows: list) -> None:
+        if self.bar is None:
+            self.bar = progress_bar(total, "fleet", self.enabled, unit="batch")
+        for r in rows:
+            if r["error"]:
+                self.say(f"vids fleet: error: vehicle {r['vehicle']}: {r['error']}")
+        if done == 0:
+            return
+        self.vehicles += len(rows)
+        if self.bar.disable:
+            self.say(batch_line(done, total, self.vehicles))
+        else:
+            self.bar.set_postfix_str(f"{self.vehicles} vehicles", refresh=False)
+            self.bar.update(1)
+
+    def say(self, line: str) -> None:
+        """A line on stderr (above the bar, when there is one)."""
+        if self.bar is not None and not self.bar.disable:
+            self.bar.write(line, file=sys.stderr)
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        """Clear the bar (if any)."""
+        if self.bar is not None:
+            self.bar.close()

@@ -54,7 +54,7 @@ def run(args) -> int:
         raise VidsError("give the output trace with -o TRACE")
     if Path(args.output).suffix.lower() not in CSV_SUFFIXES | PARQUET_SUFFIXES:
         raise InputError("unknown trace format: use .csv or .parquet", file=args.output)
-    result = ingest_log(args.log, args.mapping, rate=args.rate)
+    result = ingest_log(args.log, args.mapping, rate=args.rate, progress=True)  # a bar on a terminal only
     write_table(result.trace, args.output)
     sys.stderr.write(f"{result.report.summary()}; wrote {args.output}\n")
     return 0

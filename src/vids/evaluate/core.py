@@ -115,19 +115,32 @@ class Evaluation:
 
 
 def fixed_alarms(verdicts: pd.DataFrame) -> np.ndarray:
-    """Alarms that do not depend on the window threshold t1 (the Page and command-response tests'), else False."""
+    """Alarms that do not depend on the window threshold t1: every other test's, i.e. every ``<test>_alarm``
+    column of the verdicts (docs/design.md, "Verdicts"), else False.
+
+    >>> fixed_alarms(pd.DataFrame({"alarm": [1, 1, 0], "page_alarm": [1, 0, 0], "stuck_alarm": [0, 0, 1]})).tolist()
+    [True, False, True]
+    """
     out = np.zeros(len(verdicts), bool)
-    for col in ("page_alarm", "response_alarm", "kinematic_alarm"):
-        if col in verdicts:
+    for col in verdicts.columns:
+        if str(col).endswith("_alarm"):
             out |= verdicts[col].to_numpy().astype(bool)
     return out
 
 
 def window_alarms(verdicts: pd.DataFrame, t1: float, gamma: float) -> np.ndarray:
-    """The detector's alarms had the window test run at ``t1`` (the other tests unchanged)."""
+    """The detector's alarms had the window test run at ``t1`` (the other tests unchanged; the window test
+    abstains where the verdicts mark ``automatic`` drive)."""
+    return _window_only(verdicts, t1, gamma) | fixed_alarms(verdicts)
+
+
+def _window_only(verdicts: pd.DataFrame, t1: float, gamma: float) -> np.ndarray:
     s1 = verdicts["s1"].to_numpy(float)
     s2 = verdicts["s2"].to_numpy(float)
-    return ((np.abs(s1) > t1) & (s2 > gamma * t1)) | fixed_alarms(verdicts)
+    hit = (np.abs(s1) > t1) & (s2 > gamma * t1)
+    if "automatic" in verdicts:
+        hit &= ~verdicts["automatic"].to_numpy().astype(bool)
+    return hit
 
 
 def _labels(trace: pd.DataFrame) -> np.ndarray:
@@ -167,7 +180,8 @@ def evaluate_runs(
     changed = [changed_samples(r.trace, sigmas) if lab.any() else np.zeros(len(lab), bool) for r, lab in zip(runs, labels)]
     alarms = [r.verdicts["alarm"].to_numpy().astype(bool) for r in runs]
     y = np.concatenate(labels)
-    s1 = np.concatenate([r.verdicts["s1"].to_numpy(float) for r in runs])
+    s1 = np.concatenate([np.where(r.verdicts["automatic"].to_numpy().astype(bool), 0.0, r.verdicts["s1"].to_numpy(float))
+                         if "automatic" in r.verdicts else r.verdicts["s1"].to_numpy(float) for r in runs])
     s2 = np.concatenate([r.verdicts["s2"].to_numpy(float) for r in runs])
     fixed = np.concatenate([fixed_alarms(r.verdicts) for r in runs])
     th = auto_thresholds(y, s1, s2, gamma, fixed_alarm=fixed) if thresholds is None else np.asarray(thresholds, float)

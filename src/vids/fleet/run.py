@@ -194,7 +194,8 @@ def detect_dataset(model, inputs, outdir, *, batch: int = BATCH, dask: str | Non
     threads : int, optional
         numba threads per process (default: all cores; with ``local:N``, the cores shared out).
     progress : callable, optional
-        Called as ``progress(batches_done, batches, rows)`` after each batch (in completion order).
+        Called as ``progress(0, batches, [])`` once before the first batch starts, then as
+        ``progress(batches_done, batches, rows)`` after each batch (in completion order).
 
     Returns
     -------
@@ -225,6 +226,8 @@ def detect_dataset(model, inputs, outdir, *, batch: int = BATCH, dask: str | Non
             if progress is not None:
                 progress(done, len(jobs), batch_rows)
 
+        if progress is not None:
+            progress(0, len(jobs), [])
         if client is None:
             for i, job in enumerate(jobs):
                 collect(i + 1, run_batch(job))

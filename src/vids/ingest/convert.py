@@ -182,7 +182,7 @@ def grid_hold(t: np.ndarray, columns: dict[str, np.ndarray], rate_hz: float):
 
 
 def ingest_log(path: str | os.PathLike, mapping: str | os.PathLike | LogMapping,
-               rate: float | None = None) -> IngestResult:
+               rate: float | None = None, progress: bool = False) -> IngestResult:
     """Read a decoded-signal log through a mapping into a validated trace.
 
     Parameters
@@ -195,6 +195,9 @@ def ingest_log(path: str | os.PathLike, mapping: str | os.PathLike | LogMapping,
     rate : float, optional
         Resample onto a uniform grid of this rate (Hz) by zero-order hold.  Without
         it the log's own rate is kept, and must be within 5..100 Hz.
+    progress : bool
+        Show a progress bar while reading (CSV rows, MF4 channels) when stderr is a
+        terminal; nothing otherwise.
 
     Raises
     ------
@@ -206,7 +209,8 @@ def ingest_log(path: str | os.PathLike, mapping: str | os.PathLike | LogMapping,
         rate = check_rate(rate)
     src = str(path)
     wanted = [(s.column, s.channel) for s in m.sources] + [(col, f"the kept column {name}") for name, col in m.keep]
-    raw = read_log(path, _unique(wanted), m.reader, time=None if m.time is None else m.time.column)
+    raw = read_log(path, _unique(wanted), m.reader, time=None if m.time is None else m.time.column,
+                   progress=progress)
     t, t_column = _time(raw, m)
     check_increasing(t, raw, t_column)
     channels, clipped = {}, {}

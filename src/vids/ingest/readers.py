@@ -34,6 +34,7 @@ import csv
 import difflib
 import gzip
 import io
+import itertools
 import logging
 import operator
 import os
@@ -46,6 +47,7 @@ import pandas as pd
 
 from vids.errors import InputError, VidsError
 from vids.ingest.mapping import ReaderOptions
+from vids.progress import bar_enabled, progress_bar
 
 CANDIDATE_SEPS = (",", ";", "\t", "|")
 FORMATS = {"csv": "CSV text (any separator, encoding; .gz too)", "parquet": "Parquet", "mf4": "ASAM MF4 (asammdf)"}
@@ -53,6 +55,8 @@ _SUFFIXES = {".csv": "csv", ".txt": "csv", ".tsv": "csv", ".dat": "csv", ".parqu
              ".mf4": "mf4", ".mdf": "mf4"}
 _UNIT = re.compile(r"^(?P<name>.*?)\s*[\[(](?P<unit>[^\[\]()]*)[\])]$")
 _SNIFF_LINES = 20
+#: CSV rows read between two updates of the progress bar
+BAR_ROWS = 1 << 16
 
 
 @dataclass
@@ -147,11 +151,12 @@ def _read_bytes(p: Path, src: str) -> bytes:
 
 
 def read_log(path: str | os.PathLike, wanted: list[tuple[str, str]], options: ReaderOptions = ReaderOptions(),
-             time: str | None = None) -> RawLog:
+             time: str | None = None, progress: bool = False) -> RawLog:
     """Read the ``wanted`` columns (``(log column, what it feeds)`` pairs) of a log file.
 
     ``time`` names the time column, read first; an MF4 file uses its master time instead
-    (``RawLog.time``), and needs none.
+    (``RawLog.time``), and needs none.  ``progress`` shows a bar (CSV rows, MF4
+    channels) on stderr when it is a terminal (:mod:`vids.progress`).
 
     Raises
     ------
@@ -168,13 +173,24 @@ def read_log(path: str | os.PathLike, wanted: list[tuple[str, str]], options: Re
     if kind == "mf4":
         if p.suffix.lower() == ".gz":
             raise InputError("gzip-compressed MF4 is not supported; decompress it first", file=src)
-        return _read_mf4(src, wanted)
+        return _read_mf4(src, wanted, progress)
     if time is None:
         raise InputError("the mapping names no time column: add [t] with column = ...", file=src)
     wanted = [(time, "t")] + [w for w in wanted if w[0] != time]
     if kind == "parquet":
         return _read_parquet(raw, src, wanted)
-    return _read_csv(raw, src, wanted, options)
+    return _read_csv(raw, src, wanted, options, progress)
+
+
+def chunks(items, size: int):
+    """``items`` in lists of ``size`` (the last one shorter).
+
+    >>> list(chunks(range(5), 2))
+    [[0, 1], [2, 3], [4]]
+    """
+    it = iter(items)
+    while chunk := list(itertools.islice(it, size)):
+        yield chunk
 
 
 def decode_text(raw: bytes, src: str, encoding: str | None) -> tuple[str, str]:
@@ -216,7 +232,8 @@ def sniff_sep(lines: list[str]) -> str:
     return best
 
 
-def _read_csv(raw: bytes, src: str, wanted: list[tuple[str, str]], options: ReaderOptions) -> RawLog:
+def _read_csv(raw: bytes, src: str, wanted: list[tuple[str, str]], options: ReaderOptions,
+              progress: bool = False) -> RawLog:
     if b"\x00" in raw[:65536] and not raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
         raise InputError("binary data in a text log (NUL byte); not a CSV file", file=src)
     text, encoding = decode_text(raw, src, options.encoding)
@@ -233,18 +250,21 @@ def _read_csv(raw: bytes, src: str, wanted: list[tuple[str, str]], options: Read
     index = [header.index(h) for h in names]
     pick = operator.itemgetter(*index) if index else (lambda r: ())
     picked, rows = [], []
-    for i, record in enumerate(reader, start=1):
-        n = len(record)
-        if n != width:
-            if n == 0 or (n == 1 and not record[0].strip()):
-                continue  # a blank line
-            trailing = n == width + 1 and record[-1] == "" or n == width - 1 and header[-1] == ""
-            if not trailing:
-                raise InputError(f"{n} fields where the header has {width} (separator {sep!r}; truncated or "
-                                 "malformed line)", file=src, row=i)
-        values = pick(record)
-        picked.append(values if len(index) != 1 else (values,))
-        rows.append(i)
+    with progress_bar(len(body) - 1, f"reading {Path(src).name}", bar_enabled(progress), unit="row") as bar:
+        for chunk in chunks(enumerate(reader, start=1), BAR_ROWS):
+            for i, record in chunk:
+                n = len(record)
+                if n != width:
+                    if n == 0 or (n == 1 and not record[0].strip()):
+                        continue  # a blank line
+                    trailing = n == width + 1 and record[-1] == "" or n == width - 1 and header[-1] == ""
+                    if not trailing:
+                        raise InputError(f"{n} fields where the header has {width} (separator {sep!r}; truncated "
+                                         "or malformed line)", file=src, row=i)
+                values = pick(record)
+                picked.append(values if len(index) != 1 else (values,))
+                rows.append(i)
+            bar.update(len(chunk))
     if not rows:
         raise InputError("no data rows after the header", file=src)
     columns = list(zip(*picked)) if picked else [()] * len(index)
@@ -275,7 +295,7 @@ def _read_parquet(raw: bytes, src: str, wanted: list[tuple[str, str]]) -> RawLog
                   units={w: u for (w, _), h in zip(wanted, names) if (u := split_unit(h)[1])})
 
 
-def _read_mf4(src: str, wanted: list[tuple[str, str]]) -> RawLog:
+def _read_mf4(src: str, wanted: list[tuple[str, str]], progress: bool = False) -> RawLog:
     try:
         from asammdf import MDF
     except ImportError:  # pragma: no cover - asammdf is a dependency
@@ -295,12 +315,14 @@ def _read_mf4(src: str, wanted: list[tuple[str, str]]) -> RawLog:
                     break
         names = [match_column(name, list(where), src, purpose) for name, purpose in wanted]
         signals = []
-        for (name, _), h in zip(wanted, names):
-            group, index = where[h]
-            sig = mdf.get(h, group=group, index=index)
-            if sig.samples.ndim != 1:
-                raise InputError("not a scalar channel (array or structure samples)", file=src, column=name)
-            signals.append(sig)
+        with progress_bar(len(names), f"reading {Path(src).name}", bar_enabled(progress), unit="channel") as bar:
+            for (name, _), h in zip(wanted, names):
+                group, index = where[h]
+                sig = mdf.get(h, group=group, index=index)
+                if sig.samples.ndim != 1:
+                    raise InputError("not a scalar channel (array or structure samples)", file=src, column=name)
+                signals.append(sig)
+                bar.update(1)
     finally:
         mdf.close()
     if not signals:

@@ -141,6 +141,9 @@ class Model:
     stuck_limits: tuple = ()
     #: the step test's threshold (m/s^2; inf when off; :mod:`vids.detect.step`)
     step_threshold: float = float("inf")
+    #: driving torque (N m) above which a released pedal means automatic drive (:mod:`vids.detect.automatic`;
+    #: inf when off or the training logs had no motor torque)
+    automatic_torque: float = float("inf")
 
     # -- thresholds -------------------------------------------------------------------------
     def threshold(self, method: str = DEFAULT_METHOD) -> float:
@@ -287,10 +290,16 @@ class Model:
         from vids.detect.isolate import KINEMATIC, suspect_names, with_lateral
 
         table = verdict_table(trace, out, self.channels)
+        auto = self.automatic(trace, method)
+        restart = out[:, K.O_RESET] != 0.0
+        if auto is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
+            table["automatic"] = auto.astype(np.int8)
+            table["alarm"] = (table["alarm"].to_numpy() & ~auto).astype(np.int8)
+            restart = restart | auto
         if self.page.enabled:  # the Page test runs on the residuals the estimator emitted
             h = self.page_threshold(method)
-            stat = page_statistic(out[:, K.O_R:K.O_R + 3], out[:, K.O_RESET] != 0.0, self.page, page_cap(h))
-            hit = stat > h
+            stat = page_statistic(out[:, K.O_R:K.O_R + 3], restart, self.page, page_cap(h))
+            hit = stat > h if auto is None else (stat > h) & ~auto
             at = table.columns.get_loc("bridged") + 1
             table.insert(at, "page", stat)
             table.insert(at + 1, "page_alarm", hit.astype(np.int8))
@@ -364,6 +373,15 @@ class Model:
                     np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
                     self.sample_interval, window, limit, self.kinematic_for(method), codes)
         return codes
+
+    def automatic(self, trace: pd.DataFrame, method: str = DEFAULT_METHOD):
+        """The automatic-drive mask (:mod:`vids.detect.automatic`) for ``method`` (learned estimator only), or
+        None (off, or the trace has no torque channel)."""
+        if method != "ukf-mlp":
+            return None
+        from vids.detect.automatic import automatic_mask
+
+        return automatic_mask(trace, self.automatic_torque, self.sample_interval)
 
     def step_settings(self, method: str = DEFAULT_METHOD):
         """``(window, limit, threshold, hold)`` of the step test for ``method`` (learned estimator only), or None."""

@@ -154,6 +154,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "response": _response_header(model),
         "lateral": _response_header(model, lateral=True),
         "kinematic_threshold": model.kinematic_threshold,
+        "automatic_torque": model.automatic_torque if np.isfinite(model.automatic_torque) else None,
         "step_threshold": model.step_threshold if np.isfinite(model.step_threshold) else None,
         "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},
@@ -172,13 +173,13 @@ def _response_header(model: Model, lateral: bool = False):
             **{k: getattr(r, k).tolist() for k in _RESPONSE_VECTORS}}
 
 
-def _step(src, header) -> float:
-    """The step test's threshold (inf: off; null or absent in the header, as files before it)."""
-    h = header.get("step_threshold")
+def _positive_or_off(src, header, key: str) -> float:
+    """A positive setting that may be null or absent (files before it): inf = off."""
+    h = header.get(key)
     if h is None:
         return float("inf")
     if not _is_number(h) or h <= 0:
-        _fail(src, f"step_threshold must be a positive number or null, got {h!r}")
+        _fail(src, f"{key} must be a positive number or null, got {h!r}")
     return float(h)
 
 
@@ -518,4 +519,6 @@ def _build(src, header, arrays) -> Model:
                  gating=gating, profile=profile, page=page, channels=tuple(c for c in known if c in channels),
                  response=response, response_config=response_config, response_threshold=response_h,
                  kinematic_threshold=_kinematic(src, header), lateral=lateral, lateral_threshold=lateral_h,
-                 stuck_limits=_stuck(src, header), step_threshold=_step(src, header))
+                 stuck_limits=_stuck(src, header),
+                 step_threshold=_positive_or_off(src, header, "step_threshold"),
+                 automatic_torque=_positive_or_off(src, header, "automatic_torque"))

@@ -40,6 +40,8 @@ A profile is a named set of training keywords; keywords given to
     measured acceleration; a Page CUSUM on its normalised residual;
   * the kinematic test (:mod:`vids.detect.isolate`): speed and accelerometer must agree;
   * the step test (:mod:`vids.detect.step`): the kinematic check over 0.3 s, for a reading that jumps;
+  * automatic drive (:mod:`vids.detect.automatic`): with a motor-torque channel, a released pedal
+    with driving torque (cruise control) pauses the pedal-based tests;
   * the stuck-reading test (:mod:`vids.detect.stuck`): a reading that repeats one value exactly
     for longer than attack-free driving ever did, while the car moves;
   * thresholds cross-fitted on held-out folds (:mod:`vids.pipeline.crosscal`);
@@ -92,7 +94,7 @@ PROFILES: dict[str, Profile] = {
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                           "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
-                          "kinematic": True, "lateral": False, "stuck": True, "step": True,
+                          "kinematic": True, "lateral": False, "stuck": True, "step": True, "automatic": True,
                       }),
 }
 

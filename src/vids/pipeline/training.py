@@ -86,7 +86,7 @@ _KEYS = {
     "response_headroom": ("response", "headroom"), "response_hidden": ("response", "hidden"),
     "response_epochs": ("response", "max_epochs"), "response_cross_fit": ("response", "cross_fit"),
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
-    "stuck": ("kinematic", None), "step": ("kinematic", None),
+    "stuck": ("kinematic", None), "step": ("kinematic", None), "automatic": ("kinematic", None),
 }
 
 
@@ -169,17 +169,21 @@ def _channels(loaded) -> tuple[str, ...]:
     return channels
 
 
-def _load(traces) -> list[tuple[str, pd.DataFrame]]:
+def _load(traces, progress: bool = False) -> list[tuple[str, pd.DataFrame]]:
+    from vids.progress import bar_enabled, progress_bar
     from vids.trace import read_trace, validate_trace
 
     if isinstance(traces, (pd.DataFrame, str, os.PathLike)):
         traces = [traces]
+    traces = list(traces)
     out = []
-    for i, tr in enumerate(traces):
-        if isinstance(tr, (str, os.PathLike)):
-            out.append((str(tr), read_trace(tr)))
-        else:
-            out.append((f"trace {i}", validate_trace(tr, source=f"trace {i}")))
+    with progress_bar(len(traces), "reading traces", bar_enabled(progress), unit="trace") as bar:
+        for i, tr in enumerate(traces):
+            if isinstance(tr, (str, os.PathLike)):
+                out.append((str(tr), read_trace(tr)))
+            else:
+                out.append((f"trace {i}", validate_trace(tr, source=f"trace {i}")))
+            bar.update(1)
     if not out:
         raise InputError("no training traces given")
     return out
@@ -253,7 +257,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     settings = profile_settings(profile, **config)
     groups, max_gap = _configs(settings)
     say = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else (lambda msg: None)
-    loaded = _load(traces)
+    loaded = _load(traces, progress)
     dt = _common_interval(loaded)
     lead = lead_steps(dt, source=loaded[0][0])
     channels = _channels(loaded)
@@ -356,6 +360,13 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
                                      calibration)
         say(f"kinematic test: threshold {model.kinematic_threshold:.4g} m/s^2")
+    if settings.get("automatic"):
+        from vids.detect.automatic import automatic_torque
+
+        model = replace(model, automatic_torque=automatic_torque([tr for _, tr in loaded]))
+        if np.isfinite(model.automatic_torque):
+            say(f"automatic drive: a released pedal with more than {model.automatic_torque:.3g} N m of motor "
+                "torque (cruise control) pauses the pedal-based tests")
     if settings.get("step"):
         model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
                                      calibration, step=True)
