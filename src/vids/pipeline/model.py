@@ -16,7 +16,7 @@ import pandas as pd
 
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
 from vids.detect.cusum import GAMMA, W_R1, W_R2, WINDOW
-from vids.detect.page import PageConfig, page_cap, page_statistic
+from vids.detect.page import PageConfig
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
@@ -285,68 +285,11 @@ class Model:
 
     def verdicts(self, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD) -> pd.DataFrame:
         """The verdict table of the kernel outputs ``out`` over a checked ``trace``: the tests that run on
-        what the estimator emitted (Page, command-response, lateral, kinematic) and the suspect column.
+        what the estimator emitted and the suspect column (:func:`vids.pipeline.verdicts.verdicts`).
         :meth:`detect` and the fleet (:mod:`vids.fleet`) both end here."""
-        from vids.detect.isolate import KINEMATIC, suspect_names, with_lateral
+        from vids.pipeline.verdicts import verdicts
 
-        table = verdict_table(trace, out, self.channels)
-        auto = self.automatic(trace, method)
-        restart = out[:, K.O_RESET] != 0.0
-        if auto is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
-            table["automatic"] = auto.astype(np.int8)
-            table["alarm"] = (table["alarm"].to_numpy() & ~auto).astype(np.int8)
-            restart = restart | auto
-        if self.page.enabled:  # the Page test runs on the residuals the estimator emitted
-            h = self.page_threshold(method)
-            stat = page_statistic(out[:, K.O_R:K.O_R + 3], restart, self.page, page_cap(h))
-            hit = stat > h if auto is None else (stat > h) & ~auto
-            at = table.columns.get_loc("bridged") + 1
-            table.insert(at, "page", stat)
-            table.insert(at + 1, "page_alarm", hit.astype(np.int8))
-            table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
-        res = self._response_test(table, trace, out, method, "response")
-        e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
-        lateral = self._response_test(table, trace, out, method, "lateral")
-        step = self.step_alarms(trace, out, method)
-        if step is not None:
-            table["step_alarm"] = step.astype(np.int8)
-            table["alarm"] = (table["alarm"].to_numpy() | step).astype(np.int8)
-        codes = self.suspect_codes(trace, out, table["alarm"].to_numpy(), e_response, z_response, method)
-        if lateral is not None:
-            codes = np.array([with_lateral(int(c), h != 0.0) for c, h in zip(codes, lateral[:, 4])], dtype=np.int64)
-        if np.isfinite(self.kinematic_for(method)):
-            kin = (codes & KINEMATIC) != 0
-            table["kinematic_alarm"] = kin.astype(np.int8)
-            table["alarm"] = (table["alarm"].to_numpy() | kin).astype(np.int8)
-        stuck = self.stuck_codes(trace, out, method)
-        if stuck is not None:  # a reading stuck at one value names itself: the strongest evidence of all
-            hit = stuck != 0
-            table["stuck_alarm"] = hit.astype(np.int8)
-            table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
-            codes = np.where(hit, (codes & KINEMATIC) | stuck, codes)
-        names = {c: suspect_names(int(c)) for c in np.unique(codes)}
-        table.insert(table.columns.get_loc("bridged") + 1, "suspect", [names[c] for c in codes])
-        return table
-
-    def _response_test(self, table, trace, out, method: str, name: str):
-        """Run the ``response`` or ``lateral`` test on the filter's speed (a gated, zeroed or spoofed reading
-        does not enter); add its ``r_<name>``, ``<name>``, ``<name>_alarm`` columns and OR its alarm in.
-        Returns its ``(n, 5)`` outputs, or None when the model has no such test."""
-        lateral = name == "lateral"
-        runner = self.response_runner(method, lateral=lateral)
-        if runner is None:
-            return None
-        from vids.pipeline.response import response_samples
-
-        samples = response_samples(trace, "yaw_rate" if lateral else "accel")
-        samples[:, 3] = out[:, K.O_X]
-        res = runner.run(samples, out[:, K.O_RESET] != 0.0)
-        hit = res[:, 4] != 0.0
-        table["r_" + name] = res[:, 0]
-        table[name] = res[:, 3]
-        table[name + "_alarm"] = hit.astype(np.int8)
-        table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
-        return res
+        return verdicts(self, trace, out, method)
 
     def isolation(self, method: str = DEFAULT_METHOD) -> tuple[int, float]:
         """The kinematic check's window (samples) and limit (m/s^2) of :mod:`vids.detect.isolate`."""
@@ -354,25 +297,6 @@ class Model:
 
         window = max(2, int(np.floor(WINDOW_S / self.sample_interval + 0.5)))
         return window, kinematic_limit(self.methods[method].measurement_noise, window, self.sample_interval)
-
-    def suspect_codes(self, trace: pd.DataFrame, out: np.ndarray, alarm: np.ndarray, e_response: np.ndarray,
-                      z_response: np.ndarray, method: str = DEFAULT_METHOD) -> np.ndarray:
-        """Suspect bitmasks (:mod:`vids.detect.isolate`, with the kinematic test's bit) of kernel outputs and
-        the other tests' alarms."""
-        from vids.detect.isolate import STATE_SIZE, suspect_run
-
-        window, limit = self.isolation(method)
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            ny = np.abs(out[:, K.O_R:K.O_R + 3]) / np.sqrt(out[:, K.O_S:K.O_S + 3])
-        codes = np.zeros(len(out), dtype=np.int64)
-        suspect_run(np.zeros((window + 1, 2)), np.zeros(STATE_SIZE), np.ascontiguousarray(alarm != 0),
-                    np.ascontiguousarray(out[:, K.O_GATED].astype(np.int64)),
-                    trace["speed"].to_numpy(dtype=np.float64), trace["accel"].to_numpy(dtype=np.float64),
-                    np.ascontiguousarray(ny), np.ascontiguousarray(e_response, dtype=np.float64),
-                    np.ascontiguousarray(z_response, dtype=np.float64),
-                    np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
-                    self.sample_interval, window, limit, self.kinematic_for(method), codes)
-        return codes
 
     def automatic(self, trace: pd.DataFrame, method: str = DEFAULT_METHOD):
         """The automatic-drive mask (:mod:`vids.detect.automatic`) for ``method`` (learned estimator only), or
@@ -394,38 +318,11 @@ class Model:
         limit = kinematic_limit(self.methods[method].measurement_noise, w, self.sample_interval)
         return w, limit, float(self.step_threshold), hold_samples(self.sample_interval)
 
-    def step_alarms(self, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
-        """The step test's alarm per sample (:mod:`vids.detect.step`), or None when off."""
-        cfg = self.step_settings(method)
-        if cfg is None:
-            return None
-        from vids.detect.step import STATE_SIZE, step_run
-
-        w, limit, h, hold = cfg
-        hit = np.zeros(len(out), dtype=np.bool_)
-        step_run(np.zeros((w + 1, 2)), np.zeros(STATE_SIZE), trace["speed"].to_numpy(dtype=np.float64),
-                 trace["accel"].to_numpy(dtype=np.float64), np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
-                 self.sample_interval, w, limit, h, hold, hit)
-        return hit
-
     def stuck_for(self, method: str = DEFAULT_METHOD):
         """The stuck-reading test's limits for ``method`` (the learned estimator only), or None when off."""
         if method != "ukf-mlp" or len(self.stuck_limits) != 3 or not any(self.stuck_limits):
             return None
         return np.asarray(self.stuck_limits, dtype=np.float64)
-
-    def stuck_codes(self, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
-        """Suspect bits of the readings stuck at their limit per sample (:mod:`vids.detect.stuck`), or None."""
-        limits = self.stuck_for(method)
-        if limits is None:
-            return None
-        from vids.detect.stuck import stuck_run
-
-        readings = np.ascontiguousarray(trace[["speed", "yaw_rate", "accel"]].to_numpy(dtype=np.float64))
-        codes = np.zeros(len(out), dtype=np.int64)
-        stuck_run(np.full((3, 2), np.nan), limits, np.ascontiguousarray(out[:, K.O_X]), readings,
-                  np.ascontiguousarray(out[:, K.O_RESET] != 0.0), codes)
-        return codes
 
     def kinematic_for(self, method: str = DEFAULT_METHOD) -> float:
         """The kinematic test's threshold for ``method`` (the learned estimator only; inf otherwise)."""
@@ -470,24 +367,3 @@ def run_trace(state: K.KernelState, cfg: np.ndarray, mats: np.ndarray, trace: pd
     out = np.empty((len(samples), K.OUT_SIZE))
     K.run(*state.arrays(), cfg, mats, samples, out)
     return out
-
-
-def verdict_table(trace: pd.DataFrame, out: np.ndarray, channels=("yaw_rate",)) -> pd.DataFrame:
-    """The verdict DataFrame of kernel outputs (``r_yaw_rate`` NaN when ``yaw_rate`` is not a channel)."""
-    cols = {
-        "t": trace["t"].to_numpy(dtype=float),
-        "alarm": out[:, K.O_ALARM].astype(np.int8),
-        "s1": out[:, K.O_S1],
-        "s2": out[:, K.O_S2],
-        "r_speed": out[:, K.O_R],
-        "r_yaw_rate": out[:, K.O_R + 1] if "yaw_rate" in channels else np.full(len(out), np.nan),
-        "r_accel": out[:, K.O_R + 2],
-        "nis": out[:, K.O_NIS],
-        "gated": out[:, K.O_GATED].astype(np.int8),
-        "missing": out[:, K.O_MISSING].astype(np.int8),
-        "reset": out[:, K.O_RESET].astype(np.int8),
-        "bridged": out[:, K.O_BRIDGED].astype(np.int64),
-    }
-    if "attack" in trace.columns:
-        cols["attack"] = trace["attack"].to_numpy().astype(np.int8)
-    return pd.DataFrame(cols)

@@ -1,0 +1,156 @@
+"""The verdicts: the tests that run on what the estimator emitted, OR-ed into ``alarm``, and the suspect column.
+
+One step after the kernel, shared by :meth:`vids.pipeline.model.Model.detect` and the fleet
+(:mod:`vids.fleet`); :class:`vids.pipeline.monitor.Monitor` runs the same tests sample by sample
+(a test shows they agree bit for bit).  In order: automatic drive (:mod:`vids.detect.automatic`)
+masks the window test and restarts the Page test; the Page CUSUM on the acceleration innovation
+(:mod:`vids.detect.page`); the command-response and lateral tests (:mod:`vids.pipeline.response`);
+the step test (:mod:`vids.detect.step`); the suspect rule with the kinematic test
+(:mod:`vids.detect.isolate`); the stuck-reading test (:mod:`vids.detect.stuck`), whose channel
+overrides the rule's.  Each test adds its ``<test>_alarm`` column (docs/design.md, "Verdicts").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from vids.detect.page import page_cap, page_statistic
+from vids.pipeline import kernel as K
+from vids.pipeline.registry import DEFAULT_METHOD
+
+
+def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD) -> pd.DataFrame:
+    """The verdict table of the kernel outputs ``out`` over a checked ``trace``: the tests that run on
+    what the estimator emitted (Page, command-response, lateral, kinematic) and the suspect column.
+    :meth:`detect` and the fleet (:mod:`vids.fleet`) both end here."""
+    from vids.detect.isolate import KINEMATIC, suspect_names, with_lateral
+
+    table = verdict_table(trace, out, model.channels)
+    auto = model.automatic(trace, method)
+    restart = out[:, K.O_RESET] != 0.0
+    if auto is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
+        table["automatic"] = auto.astype(np.int8)
+        table["alarm"] = (table["alarm"].to_numpy() & ~auto).astype(np.int8)
+        restart = restart | auto
+    if model.page.enabled:  # the Page test runs on the residuals the estimator emitted
+        h = model.page_threshold(method)
+        stat = page_statistic(out[:, K.O_R:K.O_R + 3], restart, model.page, page_cap(h))
+        hit = stat > h if auto is None else (stat > h) & ~auto
+        at = table.columns.get_loc("bridged") + 1
+        table.insert(at, "page", stat)
+        table.insert(at + 1, "page_alarm", hit.astype(np.int8))
+        table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
+    res = response_test(model, table, trace, out, method, "response")
+    e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
+    lateral = response_test(model, table, trace, out, method, "lateral")
+    step = step_alarms(model, trace, out, method)
+    if step is not None:
+        table["step_alarm"] = step.astype(np.int8)
+        table["alarm"] = (table["alarm"].to_numpy() | step).astype(np.int8)
+    codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), e_response, z_response, method)
+    if lateral is not None:
+        codes = np.array([with_lateral(int(c), h != 0.0) for c, h in zip(codes, lateral[:, 4])], dtype=np.int64)
+    if np.isfinite(model.kinematic_for(method)):
+        kin = (codes & KINEMATIC) != 0
+        table["kinematic_alarm"] = kin.astype(np.int8)
+        table["alarm"] = (table["alarm"].to_numpy() | kin).astype(np.int8)
+    stuck = stuck_codes(model, trace, out, method)
+    if stuck is not None:  # a reading stuck at one value names itself: the strongest evidence of all
+        hit = stuck != 0
+        table["stuck_alarm"] = hit.astype(np.int8)
+        table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
+        codes = np.where(hit, (codes & KINEMATIC) | stuck, codes)
+    names = {c: suspect_names(int(c)) for c in np.unique(codes)}
+    table.insert(table.columns.get_loc("bridged") + 1, "suspect", [names[c] for c in codes])
+    return table
+
+def response_test(model, table, trace, out, method: str, name: str):
+    """Run the ``response`` or ``lateral`` test on the filter's speed (a gated, zeroed or spoofed reading
+    does not enter); add its ``r_<name>``, ``<name>``, ``<name>_alarm`` columns and OR its alarm in.
+    Returns its ``(n, 5)`` outputs, or None when the model has no such test."""
+    lateral = name == "lateral"
+    runner = model.response_runner(method, lateral=lateral)
+    if runner is None:
+        return None
+    from vids.pipeline.response import response_samples
+
+    samples = response_samples(trace, "yaw_rate" if lateral else "accel")
+    samples[:, 3] = out[:, K.O_X]
+    res = runner.run(samples, out[:, K.O_RESET] != 0.0)
+    hit = res[:, 4] != 0.0
+    table["r_" + name] = res[:, 0]
+    table[name] = res[:, 3]
+    table[name + "_alarm"] = hit.astype(np.int8)
+    table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
+    return res
+
+
+def suspect_codes(model, trace: pd.DataFrame, out: np.ndarray, alarm: np.ndarray, e_response: np.ndarray,
+                  z_response: np.ndarray, method: str = DEFAULT_METHOD) -> np.ndarray:
+    """Suspect bitmasks (:mod:`vids.detect.isolate`, with the kinematic test's bit) of kernel outputs and
+    the other tests' alarms."""
+    from vids.detect.isolate import STATE_SIZE, suspect_run
+
+    window, limit = model.isolation(method)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        ny = np.abs(out[:, K.O_R:K.O_R + 3]) / np.sqrt(out[:, K.O_S:K.O_S + 3])
+    codes = np.zeros(len(out), dtype=np.int64)
+    suspect_run(np.zeros((window + 1, 2)), np.zeros(STATE_SIZE), np.ascontiguousarray(alarm != 0),
+                np.ascontiguousarray(out[:, K.O_GATED].astype(np.int64)),
+                trace["speed"].to_numpy(dtype=np.float64), trace["accel"].to_numpy(dtype=np.float64),
+                np.ascontiguousarray(ny), np.ascontiguousarray(e_response, dtype=np.float64),
+                np.ascontiguousarray(z_response, dtype=np.float64),
+                np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
+                model.sample_interval, window, limit, model.kinematic_for(method), codes)
+    return codes
+
+
+def step_alarms(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
+    """The step test's alarm per sample (:mod:`vids.detect.step`), or None when off."""
+    cfg = model.step_settings(method)
+    if cfg is None:
+        return None
+    from vids.detect.step import STATE_SIZE, step_run
+
+    w, limit, h, hold = cfg
+    hit = np.zeros(len(out), dtype=np.bool_)
+    step_run(np.zeros((w + 1, 2)), np.zeros(STATE_SIZE), trace["speed"].to_numpy(dtype=np.float64),
+             trace["accel"].to_numpy(dtype=np.float64), np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
+             model.sample_interval, w, limit, h, hold, hit)
+    return hit
+
+
+def stuck_codes(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
+    """Suspect bits of the readings stuck at their limit per sample (:mod:`vids.detect.stuck`), or None."""
+    limits = model.stuck_for(method)
+    if limits is None:
+        return None
+    from vids.detect.stuck import stuck_run
+
+    readings = np.ascontiguousarray(trace[["speed", "yaw_rate", "accel"]].to_numpy(dtype=np.float64))
+    codes = np.zeros(len(out), dtype=np.int64)
+    stuck_run(np.full((3, 2), np.nan), limits, np.ascontiguousarray(out[:, K.O_X]), readings,
+              np.ascontiguousarray(out[:, K.O_RESET] != 0.0), codes)
+    return codes
+
+
+def verdict_table(trace: pd.DataFrame, out: np.ndarray, channels=("yaw_rate",)) -> pd.DataFrame:
+    """The verdict DataFrame of kernel outputs (``r_yaw_rate`` NaN when ``yaw_rate`` is not a channel)."""
+    cols = {
+        "t": trace["t"].to_numpy(dtype=float),
+        "alarm": out[:, K.O_ALARM].astype(np.int8),
+        "s1": out[:, K.O_S1],
+        "s2": out[:, K.O_S2],
+        "r_speed": out[:, K.O_R],
+        "r_yaw_rate": out[:, K.O_R + 1] if "yaw_rate" in channels else np.full(len(out), np.nan),
+        "r_accel": out[:, K.O_R + 2],
+        "nis": out[:, K.O_NIS],
+        "gated": out[:, K.O_GATED].astype(np.int8),
+        "missing": out[:, K.O_MISSING].astype(np.int8),
+        "reset": out[:, K.O_RESET].astype(np.int8),
+        "bridged": out[:, K.O_BRIDGED].astype(np.int64),
+    }
+    if "attack" in trace.columns:
+        cols["attack"] = trace["attack"].to_numpy().astype(np.int8)
+    return pd.DataFrame(cols)
