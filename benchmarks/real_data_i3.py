@@ -28,6 +28,11 @@ ATTACKS = {
     "sensor-accel": "dos-sensor:accel@60s,period=2s,duty=0.5",
     "bias-speed": "bias-sensor:speed@60s,period=20s,duty=0.25,value=1.0",
     "bias-accel": "bias-sensor:accel@60s,period=20s,duty=0.25,value=0.8",
+    "freeze-speed": "freeze-sensor:speed@60s,period=20s,duty=0.25",
+    "freeze-accel": "freeze-sensor:accel@60s,period=20s,duty=0.25",
+    "delay-speed+accel": "delay-sensor:speed+accel@60s,period=20s,duty=0.25,lag=1.0",
+    "replay-speed+accel": "replay-sensor:speed+accel@80s,period=40s,duty=0.25,lag=20s",
+    "scale-speed": "scale-sensor:speed@60s,period=20s,duty=0.25,value=0.9",
 }
 
 

@@ -48,7 +48,7 @@ def register(subparsers, name: str) -> None:
     p.add_argument("--stuck", choices=["on", "off"], default=None,
                    help="the stuck-reading test: a reading that repeats exactly while the car moves (robust: on)")
     p.add_argument("--lateral", choices=["on", "off"], default=None,
-                   help="the lateral response test on the yaw rate (off: see docs/results.md)")
+                   help="the lateral response test on the yaw rate from the steering (robust: on)")
     p.add_argument("--cross-calibrate", choices=["on", "off"], default=None,
                    help="cross-fitted thresholds (robust: on)")
     p.set_defaults(func=run)

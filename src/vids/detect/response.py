@@ -46,9 +46,10 @@ from vids.model.response import features_step, predict_step
 
 #: state: offset b, samples since reset, g+, g-, samples since the evidence last pushed a sum over h
 STATE_SIZE = 5
-#: config: drift, 1/tau*dt, gate, threshold, cap factor, hold (samples), one-sided (1: only g+)
-C_DRIFT, C_ALPHA, C_GATE, C_H, C_CAP, C_HOLD, C_ONE_SIDED = 0, 1, 2, 3, 4, 5, 6
-CFG_SIZE = 7
+#: config: drift, 1/tau*dt, gate, threshold, cap factor, hold (samples), one-sided (1: only g+),
+#: restart (1: the sums restart once an event has ended)
+C_DRIFT, C_ALPHA, C_GATE, C_H, C_CAP, C_HOLD, C_ONE_SIDED, C_RESTART = 0, 1, 2, 3, 4, 5, 6, 7
+CFG_SIZE = 8
 CAP_FACTOR = 1.5
 #: rate of the offset tracker beyond the gate, relative to within it
 SLOW_FACTOR = 0.1
@@ -57,11 +58,15 @@ HOLD_S = 0.3
 
 
 def response_config(drift: float, tau: float, gate: float, threshold: float, dt: float,
-                    cap_factor: float = CAP_FACTOR, hold: float = HOLD_S, one_sided: bool = False) -> np.ndarray:
+                    cap_factor: float = CAP_FACTOR, hold: float = HOLD_S, one_sided: bool = False,
+                    restart: bool = False) -> np.ndarray:
     """The test's config array; ``one_sided``: only more acceleration than commanded counts (a log
-    without the brake pedal cannot tell an unlogged brake from a blocked throttle)."""
+    without the brake pedal cannot tell an unlogged brake from a blocked throttle); ``restart``: once an
+    alarm has released (no pushing sample for ``hold``), the sums restart from 0, so that a sum left
+    at its cap by a long attack does not flicker on noise while it decays (for tests of lasting attacks;
+    a PWM attack's next pulse is found sooner without it)."""
     return np.array([drift, dt / tau, gate, threshold, cap_factor, np.floor(hold / dt + 0.5),
-                     1.0 if one_sided else 0.0], dtype=np.float64)
+                     1.0 if one_sided else 0.0, 1.0 if restart else 0.0], dtype=np.float64)
 
 
 @njit(cache=True)
@@ -99,6 +104,9 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     else:
         st[4] += 1.0
     alarm = max(gp, gm) > h and st[4] <= cfg[C_HOLD]
+    if cfg[C_RESTART] != 0.0 and not alarm and max(gp, gm) > h:  # the event is over: start afresh
+        st[2] = 0.0
+        st[3] = 0.0
     return max(gp, gm), alarm, z
 
 

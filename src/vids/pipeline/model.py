@@ -338,7 +338,8 @@ class Model:
         from vids.pipeline.response import ResponseRunner
 
         if lateral:
-            return ResponseRunner(model, self.response_config, self.lateral_threshold, self.sample_interval)
+            return ResponseRunner(model, self.response_config, self.lateral_threshold, self.sample_interval,
+                                  restart=True)
         return ResponseRunner(model, self.response_config, self.response_threshold, self.sample_interval,
                               one_sided="brake" not in self.channels)
 

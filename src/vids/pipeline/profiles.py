@@ -45,9 +45,11 @@ A profile is a named set of training keywords; keywords given to
   * the stuck-reading test (:mod:`vids.detect.stuck`): a reading that repeats one value exactly
     for longer than attack-free driving ever did, while the car moves;
   * thresholds cross-fitted on held-out folds (:mod:`vids.pipeline.crosscal`);
-  * ``lateral`` (the same response test on the yaw rate from the steering) is available but
-    off: on the sedan it found a 0.05 rad/s yaw-rate bias and a 0.06 steering bias in 8 of 8
-    windows but raised 2.5-6.5 false alarms per hour in tight urban turns (docs/results.md).
+  * the lateral response test (the same model and test on the yaw rate from the steering, when the
+    logs have both): headroom 6 over its calibration, and its sums restart once an alarm has ended;
+    on the sedan and the van it found a 0.05 rad/s yaw-rate bias in 8 and 6 of 8 windows and a 0.06
+    steering bias in 8 of 8, with no false alarm in 2 h of attack-free driving each (at headroom 3
+    and without the restart: 1.5 per hour on the sedan, docs/results.md).
 
 Both calibrate ``t1`` for 1 false alarm per hour of attack-free driving
 (:mod:`vids.detect.calibrate`).
@@ -94,7 +96,7 @@ PROFILES: dict[str, Profile] = {
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                           "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
-                          "kinematic": True, "lateral": False, "stuck": True, "step": True, "automatic": True,
+                          "kinematic": True, "lateral": True, "stuck": True, "step": True, "automatic": True,
                       }),
 }
 

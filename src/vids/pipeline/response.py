@@ -142,9 +142,10 @@ class ResponseRunner:
     """The response test's state for one stream (or one trace): batch :meth:`run`, streaming :meth:`step`."""
 
     def __init__(self, model: ResponseModel, config: ResponseConfig, threshold: float, dt: float,
-                 one_sided: bool = False):
+                 one_sided: bool = False, restart: bool = False):
         self.model = model
-        self.cfg = response_config(config.drift, config.tau, config.gate, threshold, dt, one_sided=one_sided)
+        self.cfg = response_config(config.drift, config.tau, config.gate, threshold, dt, one_sided=one_sided,
+                                   restart=restart)
         m = model
         self._fixed = (m.bins, m.n_gears, m.low, m.high, m.mean, m.scale, m.theta_mean, m.hidden_mean,
                        m.theta_scale, m.hidden_scale, m.target, self.cfg)

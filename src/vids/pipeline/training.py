@@ -57,7 +57,7 @@ from vids.pipeline.response import ResponseConfig, calibrate_response, fit_respo
 
 MIN_TRAIN_PAIRS = 200
 #: headroom of the lateral response test over its own calibration
-LATERAL_HEADROOM = 3.0
+LATERAL_HEADROOM = 6.0
 #: headroom of the kinematic test over its calibration on the training drives (it is not cross-fitted)
 KINEMATIC_HEADROOM = 1.5
 #: training rows must vary at least this much (std of speed m/s, of accel m/s^2): a parked car
