@@ -9,8 +9,9 @@ normal driving (as `vids reproduce`), then each (mode, channel) below is swept o
 magnitudes; at each magnitude the attack runs as one 8 s window from 25 s in 8 drives of 60 s
 (seeds 1-2 x presets urban, suburban, highway, mixed), sensor attacks applied to the recorded
 readings, actuator attacks inside the closed loop. A window counts as detected when an alarm
-falls inside it or within the detection tail after it (docs/design.md, "Metrics"); only
-windows the attack changed observably count. The table says, per row, the smallest magnitude
+falls inside it or within the detection tail after it (docs/design.md, "Metrics"); every
+window counts, also those below the 5-sigma rule of the oracle (which would hide the small
+magnitudes this table is about). The table says, per row, the smallest magnitude
 detected in >= 90 % of the windows (what an attacker must stay under), or "> largest" when
 none is. The false-alarm rate is the one the detector was calibrated for (1 per hour); the
 numbers in docs/results.md come from this script.
@@ -53,9 +54,8 @@ def spec(mode: str, side: str, channel: str, value: float) -> str:
 def main(argv=None) -> int:
     from vids.attack import apply_attacks, parse_attacks
     from vids.evaluate.events import pulse_events
-    from vids.evaluate.oracle import changed_samples
     from vids.pipeline import train
-    from vids.simulate import sensor_sigmas, simulate
+    from vids.simulate import simulate
     from vids.simulate.vehicles import VEHICLES
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -64,7 +64,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     veh = args.vehicle
-    sig = sensor_sigmas(VEHICLES[veh].sensors)
     model = train([simulate(p, 450.0, 1000 + i, vehicle=veh) for i, p in enumerate(PRESETS)], seed=0)
     clean = [simulate(p, 60.0, s, vehicle=veh) for s in SEEDS for p in PRESETS]
     rows = []
@@ -80,7 +79,8 @@ def main(argv=None) -> int:
             delays = []
             for tr in traces:
                 verdicts = model.detect(tr)
-                for pulse in pulse_events(tr["t"].to_numpy(), tr["attack"].to_numpy(), changed_samples(tr, sig),
+                attacked = tr["attack"].to_numpy()
+                for pulse in pulse_events(tr["t"].to_numpy(), attacked, attacked.astype(bool),
                                           verdicts["alarm"].to_numpy()):
                     if pulse.observable:
                         obs += 1
@@ -105,10 +105,12 @@ def main(argv=None) -> int:
 
 def markdown(res: dict) -> str:
     """The results as a markdown table."""
-    lines = [f"| {res['vehicle']}: attack | smallest magnitude found in >= 90 % of windows | sweep (found/observable) |",
-             "|---|---|---|"]
+    lines = [f"| {res['vehicle']}: attack | smallest magnitude found in >= 90 % of windows (median delay) "
+             "| sweep (found/windows) |", "|---|---|---|"]
     for r in res["rows"]:
-        lim = (f"{r['limit']:g} {r['unit']}" if r["limit"] is not None else f"> {r['largest']:g} {r['unit']}")
+        hit = [f for f in r["sweep"] if f["value"] == r["limit"]]
+        delay = f" ({hit[0]['median_delay_s']:.2f} s)" if hit and hit[0]["median_delay_s"] is not None else ""
+        lim = (f"{r['limit']:g} {r['unit']}{delay}" if r["limit"] is not None else f"> {r['largest']:g} {r['unit']}")
         sweep = ", ".join(f"{f['value']:g}: {f['detected']}/{f['observable']}" for f in r["sweep"])
         lines.append(f"| {r['mode']} {r['side']} {r['channel']} | {lim} | {sweep} |")
     return "\n".join(lines)
