@@ -40,3 +40,24 @@ def test_user_errors_exit_2_with_one_line(tmp_path, args, words):
     assert len(lines) == 1, proc.stderr
     assert words in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_every_command_of_the_readme_tour_parses():
+    """Each `vids ...` line of the README's tour is accepted by the real parser (no stale option)."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    from vids.cli import build_parser
+
+    text = Path(__file__).resolve().parents[1].joinpath("README.md").read_text()
+    tour = text.split("## A tour of the CLI", 1)[1].split("```", 2)[1]
+    lines = [re.sub(r"\s+#.*$", "", ln).strip() for ln in tour.replace("\\\n", " ").splitlines()]
+    commands = [ln.split(";")[-1].strip() if "for seed" in ln else ln for ln in lines]
+    commands = [c.replace("$seed", "1").replace("; done", "") for c in commands if c.lstrip().startswith("vids ")]
+    assert len(commands) >= 15
+    parser = build_parser()
+    for c in commands:
+        args = parser.parse_args(shlex.split(c)[1:])
+        if getattr(args, "replay", None):
+            assert args.car or args.mapping, c  # the replayed log must be decoded
