@@ -113,3 +113,25 @@ def test_automatic_drive_pauses_the_pedal_based_tests_in_batch_and_stream():
     mon = model.monitor()
     assert [mon.step(r).alarm for r in tr.to_dict("records")] == v["alarm"].astype(bool).tolist()
     assert model.detect(tr.drop(columns="motor_torque"))["alarm"].sum() >= v["alarm"].sum() - 5
+
+
+def test_blocked_command_test_sees_a_blocked_pedal_and_nothing_where_the_commands_rest():
+    import numpy as np
+
+    from vids.detect.blocked import STATE_SIZE, blocked_config, blocked_update
+
+    model = trained_model(profile="robust")
+    assert np.isfinite(model.blocked_threshold)
+    tr = drive(40.0, seed=35, actuator_attack=("throttle", "brake"), pwm={"start": 10.0})
+    v = model.detect(tr)
+    on = v["attack"].to_numpy() == 1
+    assert v.loc[on, "blocked_alarm"].sum() > 0
+    assert v.loc[v["t"] < 10.0, "blocked_alarm"].sum() == 0
+    assert (v.loc[v["blocked_alarm"] == 1, "suspect"] == "throttle+brake").mean() > 0.9
+    # where both hypotheses predict the same (commands at rest) the sums only decay
+    st = np.zeros(STATE_SIZE)
+    cfg = blocked_config(threshold=5.0)
+    g = [blocked_update(st, cfg, np.zeros(3), 10.0)[0] for _ in range(50)]
+    assert max(g) == 0.0
+    # below the smallest speed no evidence counts
+    assert blocked_update(st, cfg, np.full(3, 100.0), 1.0) == (0.0, False)

@@ -43,6 +43,8 @@ def register(subparsers, name: str) -> None:
                    help="the command-response test (robust: on)")
     p.add_argument("--kinematic", choices=["on", "off"], default=None,
                    help="the kinematic (speed vs accelerometer) test (robust: on)")
+    p.add_argument("--blocked", choices=["on", "off"], default=None,
+                   help="the blocked-command test: does the car move as if it got no commands? (robust: on)")
     p.add_argument("--step", choices=["on", "off"], default=None,
                    help="the step test: the kinematic check over 0.3 s, for a reading that jumps (robust: on)")
     p.add_argument("--stuck", choices=["on", "off"], default=None,
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                                 ("gamma", args.gamma), ("gate", args.gate), ("max_gap", args.max_gap),
                                 ("adapt_learning_rate", args.adapt_learning_rate), ("page_drift", args.page_drift))
               if v is not None}
-    for key in ("response", "kinematic", "step", "stuck", "lateral", "cross_calibrate"):
+    for key in ("response", "kinematic", "blocked", "step", "stuck", "lateral", "cross_calibrate"):
         if getattr(args, key) is not None:
             config[key] = getattr(args, key) == "on"
     model = train(args.traces, seed=args.seed, progress=True, profile=args.profile, **config)

@@ -42,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vids.detect.blocked import B_ON, blocked_reset, blocked_update
 from vids.model.response import features_step, predict_step
 
 #: state: offset b, samples since reset, g+, g-, samples since the evidence last pushed a sum over h
@@ -111,31 +112,62 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
 
 
 @njit(cache=True)
+def _blocked_ratios(phi, p2, zs, nb, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, accel, e0,
+                    sigma, lam):
+    """:math:`\\lambda^j` of :mod:`vids.detect.blocked`: the model with throttle, brake, both zeroed."""
+    d = phi.shape[0]
+    for j in range(3):
+        for i in range(d):
+            p2[i] = phi[i]
+        for i in range(nb):
+            if j != 1:
+                p2[i] = 0.0
+            if j != 0:
+                p2[nb + i] = 0.0
+        a_j, s_j = predict_step(p2, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs)
+        ej = accel - a_j
+        lam[j] = np.log(sigma / s_j) + 0.5 * (e0 / sigma) ** 2 - 0.5 * (ej / s_j) ** 2
+
+
+@njit(cache=True)
 def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
-                  hidden_s, target, cfg, throttle, brake, steer, speed, accel, gear, reset, out):
-    """Features, prediction and test for one sample; ``out = [e, sigma, z, p, alarm]``."""
+                  hidden_s, target, cfg, gcfg, gst, throttle, brake, steer, speed, accel, gear, reset, out):
+    """Features, prediction and tests for one sample; ``out = [e, sigma, z, p, alarm, G, blocked alarm]``
+    (``alarm``: the Page test's; ``G`` the blocked-command statistic of :mod:`vids.detect.blocked`,
+    config ``gcfg``, state ``gst``)."""
     if reset:
         head_count[0] = 0.0
         head_count[1] = 0.0
+        blocked_reset(gst)
     ok = features_step(ring, head_count, bins, n_gears, throttle, brake, steer, speed, gear, phi)
     e = np.nan
     sigma = np.nan
+    g = 0.0
+    g_alarm = False
     if ok and np.isfinite(accel):
         a_hat, sigma = predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs)
         e = accel - a_hat
+        if gcfg[B_ON] != 0.0:
+            b = 0.0 if reset else st[0]  # the offset (grade, load) as the Page test tracks it
+            lam = np.zeros(3)
+            _blocked_ratios(phi, np.empty(phi.shape[0]), zs, bins.shape[0], lo, hi, mu, sd, theta_m, hidden_m,
+                            theta_s, hidden_s, target, accel - b, e - b, sigma, lam)
+            g, g_alarm = blocked_update(gst, gcfg, lam, speed)
     p, alarm, z = page_step_z(st, cfg, e, sigma, reset, 2.0 * target[3])
     out[0] = e
     out[1] = sigma
     out[2] = z
     out[3] = p
     out[4] = 1.0 if alarm else 0.0
+    out[5] = g
+    out[6] = 1.0 if g_alarm else 0.0
 
 
 @njit(cache=True)
 def response_run(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
-                 hidden_s, target, cfg, samples, resets, out):
-    """:func:`response_step` over rows ``(throttle, brake, steer, speed, accel, gear)`` into ``out`` (n, 5)."""
+                 hidden_s, target, cfg, gcfg, gst, samples, resets, out):
+    """:func:`response_step` over rows ``(throttle, brake, steer, speed, accel, gear)`` into ``out`` (n, 7)."""
     for k in range(samples.shape[0]):
         s = samples[k]
         response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
-                      hidden_s, target, cfg, s[0], s[1], s[2], s[3], s[4], s[5], resets[k], out[k])
+                      hidden_s, target, cfg, gcfg, gst, s[0], s[1], s[2], s[3], s[4], s[5], resets[k], out[k])

@@ -73,7 +73,7 @@ def held_out_statistics(sub, tests, dt: float):
     from vids.pipeline.registry import METHODS
     from vids.pipeline.response import ResponseRunner, _resets, response_samples
 
-    stats = {m: {"window": [], "page": [], "response": [], "lateral": []} for m in METHODS}
+    stats = {m: {"window": [], "page": [], "response": [], "lateral": [], "blocked": []} for m in METHODS}
     for _, tr in tests:
         for rows, warm in _pieces(tr, dt):
             piece = tr.iloc[rows].reset_index(drop=True)
@@ -87,9 +87,12 @@ def held_out_statistics(sub, tests, dt: float):
                     s["page"].append(page_statistic(r, v["reset"].to_numpy() != 0, sub.page)[warm:])
                 runner = sub.response_runner(method)
                 if runner is not None:
-                    runner = ResponseRunner(sub.response, sub.response_config, np.inf, dt, "brake" not in sub.channels)
+                    runner = ResponseRunner(sub.response, sub.response_config, np.inf, dt, "brake" not in sub.channels,
+                                            blocked=np.inf if np.isfinite(sub.blocked_threshold) else None)
                     res = runner.run(response_samples(piece), _resets(piece, dt, sub.max_gap))
                     s["response"].append(res[warm:, 3])
+                    if np.isfinite(sub.blocked_threshold):
+                        s["blocked"].append(res[warm:, 5])
                 if sub.response_runner(method, lateral=True) is not None:
                     runner = ResponseRunner(sub.lateral, sub.response_config, np.inf, dt)
                     res = runner.run(response_samples(piece, "yaw_rate"), _resets(piece, dt, sub.max_gap))
@@ -134,16 +137,23 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
             record[m + "/page/held_out"] = pcal.to_dict()
         methods[m] = replace(fit, threshold=float(t1), page_threshold=float(h))
     out = replace(model, methods=methods)
-    for name in ("response", "lateral"):  # the two response tests: one rule
+    for name in ("response", "lateral", "blocked"):  # the response tests: one rule
         held = merged["ukf-mlp"][name]
-        if getattr(model, name) is None or not held:
+        if (model.response if name == "blocked" else getattr(model, name)) is None or not held:
+            continue
+        if name == "blocked" and not np.isfinite(model.blocked_threshold):
             continue
         cal = calibrate(held, [np.ones_like(x) for x in held], 0.0, dt, target, rate)
         record[f"ukf-mlp/{name}/held_out"] = cal.to_dict()
         own = getattr(model, name + "_threshold")
-        out = replace(out, **{name + "_threshold": float(max(own, min(cal.threshold, raise_cap * own)))})
+        # the blocked-command test's own calibration is the most optimistic of all (its model knows the
+        # training drives' transitions; on the sedan: 17 own, 123 held out, 85 the largest on a new hour):
+        # its held-out calibration is trusted in full
+        cap = np.inf if name == "blocked" else raise_cap
+        out = replace(out, **{name + "_threshold": float(max(own, min(cal.threshold, cap * own)))})
     say("cross-fitted thresholds: " + ", ".join(
         f"{m} t1 {f.threshold:.4g}" + (f" page {f.page_threshold:.4g}" if model.page.enabled else "")
         for m, f in out.methods.items()) + (f", response {out.response_threshold:.4g}" if out.response else "")
-        + (f", lateral {out.lateral_threshold:.4g}" if out.lateral else ""))
+        + (f", lateral {out.lateral_threshold:.4g}" if out.lateral else "")
+        + (f", blocked {out.blocked_threshold:.4g}" if np.isfinite(out.blocked_threshold) else ""))
     return replace(out, training={**model.training, "calibration": record, "cross_fitted": True})

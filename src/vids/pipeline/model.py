@@ -144,6 +144,8 @@ class Model:
     #: driving torque (N m) above which a released pedal means automatic drive (:mod:`vids.detect.automatic`;
     #: inf when off or the training logs had no motor torque)
     automatic_torque: float = float("inf")
+    #: the blocked-command test's threshold (inf when off; :mod:`vids.detect.blocked`, run with the response test)
+    blocked_threshold: float = float("inf")
 
     # -- thresholds -------------------------------------------------------------------------
     def threshold(self, method: str = DEFAULT_METHOD) -> float:
@@ -341,7 +343,8 @@ class Model:
             return ResponseRunner(model, self.response_config, self.lateral_threshold, self.sample_interval,
                                   restart=True)
         return ResponseRunner(model, self.response_config, self.response_threshold, self.sample_interval,
-                              one_sided="brake" not in self.channels)
+                              one_sided="brake" not in self.channels,
+                              blocked=self.blocked_threshold if np.isfinite(self.blocked_threshold) else None)
 
     def monitor(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
                 adapt: bool | None = None):

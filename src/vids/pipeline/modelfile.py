@@ -154,6 +154,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "response": _response_header(model),
         "lateral": _response_header(model, lateral=True),
         "kinematic_threshold": model.kinematic_threshold,
+        "blocked_threshold": model.blocked_threshold if np.isfinite(model.blocked_threshold) else None,
         "automatic_torque": model.automatic_torque if np.isfinite(model.automatic_torque) else None,
         "step_threshold": model.step_threshold if np.isfinite(model.step_threshold) else None,
         "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
@@ -521,4 +522,5 @@ def _build(src, header, arrays) -> Model:
                  kinematic_threshold=_kinematic(src, header), lateral=lateral, lateral_threshold=lateral_h,
                  stuck_limits=_stuck(src, header),
                  step_threshold=_positive_or_off(src, header, "step_threshold"),
-                 automatic_torque=_positive_or_off(src, header, "automatic_torque"))
+                 automatic_torque=_positive_or_off(src, header, "automatic_torque"),
+                 blocked_threshold=_positive_or_off(src, header, "blocked_threshold"))

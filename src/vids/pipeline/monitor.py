@@ -219,7 +219,7 @@ class Monitor:
             gear = g("gear", _NAN)
             res = self._response.step(values[0], values[1], values[2], o[K.O_X], values[5],
                                       _NAN if gear is None else float(gear), restart)
-            alarm = alarm or float(res[4]) != 0.0
+            alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             e_response, z_response = float(res[0]), float(res[2])
         if self._step is not None:

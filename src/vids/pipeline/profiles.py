@@ -38,6 +38,8 @@ A profile is a named set of training keywords; keywords given to
   * the command-response test (:mod:`vids.pipeline.response`): acceleration predicted from
     the commands of the last second, the speed and the gear when logged, never from the
     measured acceleration; a Page CUSUM on its normalised residual;
+  * the blocked-command test (:mod:`vids.detect.blocked`): the same model with the commands zeroed;
+    a likelihood ratio says when the car moves as if it got no commands;
   * the kinematic test (:mod:`vids.detect.isolate`): speed and accelerometer must agree;
   * the step test (:mod:`vids.detect.step`): the kinematic check over 0.3 s, for a reading that jumps;
   * automatic drive (:mod:`vids.detect.automatic`): with a motor-torque channel, a released pedal
@@ -96,7 +98,7 @@ PROFILES: dict[str, Profile] = {
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                           "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
-                          "kinematic": True, "lateral": True, "stuck": True, "step": True, "automatic": True,
+                          "kinematic": True, "lateral": True, "stuck": True, "step": True, "automatic": True, "blocked": True,
                       }),
 }
 

@@ -25,7 +25,12 @@ import numpy as np
 import pandas as pd
 
 from vids.detect.calibrate import calibrate_false_alarms_per_hour
+from vids.detect.blocked import STATE_SIZE as BLOCKED_STATE
+from vids.detect.blocked import blocked_config
 from vids.detect.response import CFG_SIZE, STATE_SIZE, response_config, response_run, response_step
+
+#: columns of a runner's output
+OUT_SIZE = 7
 from vids.model.features import segments, usable_rows
 from vids.model.net import fit_net, net_predict
 from vids.model.response import MAX_GEARS, ResponseModel, bin_samples, trace_features
@@ -142,39 +147,45 @@ class ResponseRunner:
     """The response test's state for one stream (or one trace): batch :meth:`run`, streaming :meth:`step`."""
 
     def __init__(self, model: ResponseModel, config: ResponseConfig, threshold: float, dt: float,
-                 one_sided: bool = False, restart: bool = False):
+                 one_sided: bool = False, restart: bool = False, blocked: float | None = None):
+        """``blocked``: the blocked-command test's threshold (:mod:`vids.detect.blocked`; inf: its
+        statistic only, for calibration; None: no such test, as for the lateral one)."""
         self.model = model
         self.cfg = response_config(config.drift, config.tau, config.gate, threshold, dt, one_sided=one_sided,
                                    restart=restart)
+        self.gcfg = blocked_config(np.inf if blocked is None else blocked, dt, enabled=blocked is not None)
         m = model
         self._fixed = (m.bins, m.n_gears, m.low, m.high, m.mean, m.scale, m.theta_mean, m.hidden_mean,
-                       m.theta_scale, m.hidden_scale, m.target, self.cfg)
+                       m.theta_scale, m.hidden_scale, m.target, self.cfg, self.gcfg)
         self.reset()
 
     def reset(self) -> None:
         self.ring, self.head_count = self.model.new_state()
         self.state = np.zeros(STATE_SIZE)
+        self.blocked_state = np.zeros(BLOCKED_STATE)
+        self.blocked_state[-1] = 1e9
         self.phi = np.zeros(self.model.n_in)
         self.scratch = np.zeros(self.model.n_in)
-        self.out = np.zeros(5)
+        self.out = np.zeros(OUT_SIZE)
 
     def run(self, samples: np.ndarray, resets: np.ndarray) -> np.ndarray:
-        """``(n, 5)``: ``e, sigma, z, p, alarm`` per row of ``(n, 6)`` samples."""
-        out = np.empty((len(samples), 5))
+        """``(n, 7)``: ``e, sigma, z, p, alarm, G, blocked alarm`` per row of ``(n, 6)`` samples."""
+        out = np.empty((len(samples), OUT_SIZE))
         response_run(self.ring, self.head_count, self.state, self.phi, self.scratch, *self._fixed,
-                     np.ascontiguousarray(samples, dtype=np.float64), np.ascontiguousarray(resets, dtype=np.bool_),
-                     out)
+                     self.blocked_state, np.ascontiguousarray(samples, dtype=np.float64),
+                     np.ascontiguousarray(resets, dtype=np.bool_), out)
         return out
 
     def step(self, throttle, brake, steer, speed, accel, gear, reset) -> np.ndarray:
         response_step(self.ring, self.head_count, self.state, self.phi, self.scratch, *self._fixed,
-                      throttle, brake, steer, speed, accel, gear, reset, self.out)
+                      self.blocked_state, throttle, brake, steer, speed, accel, gear, reset, self.out)
         return self.out
 
 
 def _statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
-                one_sided: bool = False, target: str = "accel"):
-    """Page statistic per attack-free segment after the warm-up (threshold inf: no cap)."""
+                one_sided: bool = False, target: str = "accel", column: int = 3):
+    """Page statistic (``column`` 5: the blocked-command statistic) per attack-free segment after the
+    warm-up (threshold inf: no cap)."""
     out = []
     warm = int(round(WARMUP_S / dt))
     for tr in traces:
@@ -185,10 +196,20 @@ def _statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float,
             if len(rows) <= warm + 1:
                 continue
             piece = tr.iloc[rows]
-            runner = ResponseRunner(model, config, np.inf, dt, one_sided)
+            runner = ResponseRunner(model, config, np.inf, dt, one_sided, blocked=np.inf if column == 5 else None)
             res = runner.run(response_samples(piece, target), _resets(piece, dt, max_gap))
-            out.append(res[warm:, 3])
+            out.append(res[warm:, column])
     return out
+
+
+def calibrate_blocked(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
+                      target: float, headroom: float, one_sided: bool = False) -> tuple[float, dict]:
+    """The blocked-command test's threshold (:mod:`vids.detect.blocked`): the false-alarms-per-hour rule on
+    the attack-free ``traces``, times ``headroom`` (the cross-fitted calibration may raise it)."""
+    own = calibrate_false_alarms_per_hour(_statistics(model, config, traces, dt, max_gap, one_sided, column=5),
+                                          dt, target)
+    h = headroom * own.threshold
+    return float(h), {"own": own.to_dict(), "headroom": headroom, "threshold": float(h)}
 
 
 def calibrate_response(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,

@@ -53,11 +53,13 @@ from vids.pipeline import kernel as K
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
 from vids.pipeline.registry import METHODS
-from vids.pipeline.response import ResponseConfig, calibrate_response, fit_response
+from vids.pipeline.response import ResponseConfig, calibrate_blocked, calibrate_response, fit_response
 
 MIN_TRAIN_PAIRS = 200
 #: headroom of the lateral response test over its own calibration
 LATERAL_HEADROOM = 6.0
+#: headroom of the blocked-command test over its calibration on the training drives (then cross-fitted)
+BLOCKED_HEADROOM = 1.5
 #: headroom of the kinematic test over its calibration on the training drives (it is not cross-fitted)
 KINEMATIC_HEADROOM = 1.5
 #: training rows must vary at least this much (std of speed m/s, of accel m/s^2): a parked car
@@ -87,6 +89,7 @@ _KEYS = {
     "response_epochs": ("response", "max_epochs"), "response_cross_fit": ("response", "cross_fit"),
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
     "stuck": ("kinematic", None), "step": ("kinematic", None), "automatic": ("kinematic", None),
+    "blocked": ("kinematic", None),
 }
 
 
@@ -347,6 +350,14 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         model = replace(model, response=resp, response_config=resp_cfg, response_threshold=h,
                         channels=model.channels + (("gear",) if use_gear else ()))
         say(f"command-response test: {resp.n_in} inputs{' (with gear)' if use_gear else ''}, threshold h {h:.4g}")
+        # without a brake channel less acceleration than the throttle asks for may be an unlogged brake:
+        # "the commands were blocked" cannot be told from it (as for the one-sided response test)
+        if settings.get("blocked") and "brake" in channels:
+            hb, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
+                                        BLOCKED_HEADROOM, one_sided="brake" not in channels)
+            calibration["ukf-mlp/blocked"] = rec
+            model = replace(model, blocked_threshold=hb)
+            say(f"blocked-command test: threshold {hb:.4g}")
         if settings.get("lateral") and "steer" in channels and "yaw_rate" in channels:
             lat = fit_response(clean, dt, max_gap, resp_cfg, rng, False, "yaw_rate")
             # the lateral model's tails are heavier (tyre nonlinearity in tight urban turns): more headroom

@@ -82,6 +82,11 @@ def response_test(model, table, trace, out, method: str, name: str):
     table["r_" + name] = res[:, 0]
     table[name] = res[:, 3]
     table[name + "_alarm"] = hit.astype(np.int8)
+    if not lateral and runner.gcfg[4] != 0.0:  # the blocked-command test runs with it
+        blocked = res[:, 6] != 0.0
+        table["blocked"] = res[:, 5]
+        table["blocked_alarm"] = blocked.astype(np.int8)
+        hit = hit | blocked
     table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     return res
 
