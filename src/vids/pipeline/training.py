@@ -52,6 +52,7 @@ from vids.model.yaw import YawModel
 from vids.pipeline import kernel as K
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
+from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
 from vids.pipeline.response import ResponseConfig, calibrate_blocked, calibrate_response, fit_response
 
@@ -60,8 +61,6 @@ MIN_TRAIN_PAIRS = 200
 LATERAL_HEADROOM = 6.0
 #: headroom of the blocked-command test over its calibration on the training drives (then cross-fitted)
 BLOCKED_HEADROOM = 1.5
-#: headroom of the kinematic test over its calibration on the training drives (it is not cross-fitted)
-KINEMATIC_HEADROOM = 1.5
 #: training rows must vary at least this much (std of speed m/s, of accel m/s^2): a parked car
 #: gives thresholds ~0, so every later sample would alarm
 MIN_SPEED_STD, MIN_ACCEL_STD = 0.1, 0.01
@@ -367,29 +366,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
             calibration["ukf-mlp/lateral"] = rec
             model = replace(model, lateral=lat, lateral_threshold=hl)
             say(f"lateral response test: threshold h {hl:.4g}")
-    if settings.get("kinematic"):
-        model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
-                                     calibration)
-        say(f"kinematic test: threshold {model.kinematic_threshold:.4g} m/s^2")
-    if settings.get("automatic"):
-        from vids.detect.automatic import automatic_torque
-
-        model = replace(model, automatic_torque=automatic_torque([tr for _, tr in loaded]))
-        if np.isfinite(model.automatic_torque):
-            say(f"automatic drive: a released pedal with more than {model.automatic_torque:.3g} N m of motor "
-                "torque (cruise control) pauses the pedal-based tests")
-    if settings.get("step"):
-        model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
-                                     calibration, step=True)
-        say(f"step test: threshold {model.step_threshold:.4g} m/s^2")
-    if settings.get("stuck"):
-        from vids.detect.stuck import READINGS, stuck_limits
-
-        watched = [c for c in READINGS if c != "yaw_rate" or c in model.channels]  # an absent one reads 0
-        limits, record = stuck_limits([tr for _, tr in loaded], dt, det_cfg.false_alarms_per_hour, watched)
-        calibration["ukf-mlp/stuck"] = record
-        model = replace(model, stuck_limits=tuple(float(v) for v in limits))
-        say("stuck-reading test: limits %s samples" % ", ".join(f"{n} {int(v)}" for n, v in zip(READINGS, limits)))
+    model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say)
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
               else f"{det_cfg.false_alarms_per_hour:g} false alarm(s) per hour")
@@ -411,43 +388,6 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         fold_config = {**config, "cross_calibrate": False, "response_cross_fit": False}
         model = cross_calibrated(model, loaded, lambda trs: train(trs, seed, False, profile, **fold_config), say)
     return model
-
-
-def _kinematic_pieces(loaded, dt, window: int, limit: float):
-    """:math:`|\\kappa - b|` at ``window`` over every attack-free segment, after the warm-up."""
-    from vids.detect.isolate import kinematic_statistics
-
-    warm = max(int(round(WARMUP_S / dt)), window + 1)
-    pieces = []
-    for _, tr in loaded:
-        ok = usable_rows(tr)
-        seg = segments(tr, dt)
-        for s in np.unique(seg[ok]):
-            rows = np.flatnonzero(seg == s)
-            if len(rows) > warm + 1:
-                resets = np.zeros(len(rows), bool)
-                resets[0] = True
-                pieces.append(kinematic_statistics(tr.iloc[rows], resets, dt, window, limit)[warm:])
-    return pieces
-
-
-def _with_kinematic_test(model, loaded, dt, det_cfg, headroom: float, calibration: dict, step: bool = False):
-    """The model with the kinematic test (:mod:`vids.detect.isolate`) calibrated on the attack-free segments;
-    ``step``: the step test instead (the same check at the short window, :mod:`vids.detect.step`)."""
-    if step:
-        from vids.detect.isolate import kinematic_limit
-        from vids.detect.step import step_window
-
-        window = step_window(dt)
-        limit = kinematic_limit(model.methods["ukf-mlp"].measurement_noise, window, dt)
-    else:
-        window, limit = model.isolation()
-    pieces = _kinematic_pieces(loaded, dt, window, limit)
-    cal = calibrate(pieces, [np.ones_like(p) for p in pieces], 0.0, dt, det_cfg.false_alarms_per_hour,
-                    det_cfg.false_alarm_rate)
-    calibration["ukf-mlp/step" if step else "ukf-mlp/kinematic"] = {**cal.to_dict(), "headroom": headroom}
-    h = max(headroom * cal.threshold, limit)
-    return replace(model, **{"step_threshold" if step else "kinematic_threshold": h})
 
 
 def _calibration_stats(model: Model, method: str, loaded, pairs, masks, dt, data: str):
