@@ -36,3 +36,12 @@ def test_suspect_names_the_attacked_channel_and_streams_as_batch(attack, channel
     assert (v.loc[v["alarm"] == 0, "suspect"] == "").all()
     mon = model.monitor()
     assert [mon.step(r).suspect for r in tr.to_dict("records")] == v["suspect"].tolist()
+
+
+def test_lateral_codes_over_arrays_equal_the_scalar_rule():
+    from vids.detect.isolate import with_lateral
+    from vids.pipeline.verdicts import lateral_codes
+
+    codes = np.repeat(np.arange(64), 2)
+    alarm = np.tile([False, True], 64)
+    assert lateral_codes(codes, alarm).tolist() == [with_lateral(int(c), bool(a)) for c, a in zip(codes, alarm)]

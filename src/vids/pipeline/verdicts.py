@@ -24,7 +24,7 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     """The verdict table of the kernel outputs ``out`` over a checked ``trace``: the tests that run on
     what the estimator emitted (Page, command-response, lateral, kinematic) and the suspect column.
     :meth:`detect` and the fleet (:mod:`vids.fleet`) both end here."""
-    from vids.detect.isolate import KINEMATIC, suspect_names, with_lateral
+    from vids.detect.isolate import KINEMATIC, suspect_names
 
     table = verdict_table(trace, out, model.channels)
     auto = model.automatic(trace, method)
@@ -50,7 +50,7 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         table["alarm"] = (table["alarm"].to_numpy() | step).astype(np.int8)
     codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), e_response, z_response, method)
     if lateral is not None:
-        codes = np.array([with_lateral(int(c), h != 0.0) for c, h in zip(codes, lateral[:, 4])], dtype=np.int64)
+        codes = lateral_codes(codes, lateral[:, 4] != 0.0)
     if np.isfinite(model.kinematic_for(method)):
         kin = (codes & KINEMATIC) != 0
         table["kinematic_alarm"] = kin.astype(np.int8)
@@ -159,3 +159,21 @@ def verdict_table(trace: pd.DataFrame, out: np.ndarray, channels=("yaw_rate",)) 
     if "attack" in trace.columns:
         cols["attack"] = trace["attack"].to_numpy().astype(np.int8)
     return pd.DataFrame(cols)
+
+
+def lateral_codes(codes: np.ndarray, lateral_alarm: np.ndarray) -> np.ndarray:
+    """:func:`vids.detect.isolate.with_lateral` over whole arrays.
+
+    >>> from vids.detect.isolate import COMMANDS, SPEED, with_lateral
+    >>> c, a = np.array([0, COMMANDS, SPEED, SPEED]), np.array([True, True, True, False])
+    >>> lateral_codes(c, a).tolist() == [with_lateral(int(x), bool(y)) for x, y in zip(c, a)]
+    True
+    """
+    from vids.detect.isolate import COMMANDS, KINEMATIC, STEER, YAW_RATE
+
+    codes = np.asarray(codes, dtype=np.int64)
+    base = codes & ~KINEMATIC
+    blamed = np.where((base == 0) | (base == COMMANDS), (codes & KINEMATIC) | YAW_RATE | STEER,
+                      codes | YAW_RATE | STEER)
+    return np.where(np.asarray(lateral_alarm, dtype=bool), blamed, codes).astype(np.int64)
+
