@@ -6,6 +6,18 @@ import argparse
 import sys
 
 
+#: the robust profile's tests and calibration steps that `vids train` can switch on or off, with their help
+SWITCHES = {
+    "response": "the command-response test",
+    "kinematic": "the kinematic (speed vs accelerometer) test",
+    "blocked": "the blocked-command test: does the car move as if it got no commands?",
+    "step": "the step test: the kinematic check over 0.3 s, for a reading that jumps",
+    "stuck": "the stuck-reading test: a reading that repeats exactly while the car moves",
+    "lateral": "the lateral response test on the yaw rate from the steering",
+    "cross_calibrate": "cross-fitted thresholds",
+}
+
+
 def register(subparsers, name: str) -> None:
     p = subparsers.add_parser(
         name, help="fit the dynamics model and calibrate the detector on attack-free traces",
@@ -39,20 +51,8 @@ def register(subparsers, name: str) -> None:
                    help="online adaptation rate of the MLP (paper 1e-3, robust 1e-4; 0 = frozen)")
     p.add_argument("--page-drift", type=float, default=None, metavar="NU",
                    help="drift of the Page CUSUM on the acceleration innovation, 0 = off (robust 0.2)")
-    p.add_argument("--response", choices=["on", "off"], default=None,
-                   help="the command-response test (robust: on)")
-    p.add_argument("--kinematic", choices=["on", "off"], default=None,
-                   help="the kinematic (speed vs accelerometer) test (robust: on)")
-    p.add_argument("--blocked", choices=["on", "off"], default=None,
-                   help="the blocked-command test: does the car move as if it got no commands? (robust: on)")
-    p.add_argument("--step", choices=["on", "off"], default=None,
-                   help="the step test: the kinematic check over 0.3 s, for a reading that jumps (robust: on)")
-    p.add_argument("--stuck", choices=["on", "off"], default=None,
-                   help="the stuck-reading test: a reading that repeats exactly while the car moves (robust: on)")
-    p.add_argument("--lateral", choices=["on", "off"], default=None,
-                   help="the lateral response test on the yaw rate from the steering (robust: on)")
-    p.add_argument("--cross-calibrate", choices=["on", "off"], default=None,
-                   help="cross-fitted thresholds (robust: on)")
+    for name, what in SWITCHES.items():
+        p.add_argument("--" + name.replace("_", "-"), choices=["on", "off"], default=None, help=what + " (robust: on)")
     p.set_defaults(func=run)
 
 
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                                 ("gamma", args.gamma), ("gate", args.gate), ("max_gap", args.max_gap),
                                 ("adapt_learning_rate", args.adapt_learning_rate), ("page_drift", args.page_drift))
               if v is not None}
-    for key in ("response", "kinematic", "blocked", "step", "stuck", "lateral", "cross_calibrate"):
+    for key in SWITCHES:
         if getattr(args, key) is not None:
             config[key] = getattr(args, key) == "on"
     model = train(args.traces, seed=args.seed, progress=True, profile=args.profile, **config)

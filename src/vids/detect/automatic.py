@@ -35,6 +35,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vids.model.features import seconds_to_samples
+
 #: the accelerator counts as released at or below this (0..1)
 PEDAL_REST = 0.02
 #: share of the training drives' driving torque (99th percentile) that counts as driving
@@ -63,7 +65,7 @@ def automatic_torque(traces) -> float:
 
 def hold_samples(dt: float) -> int:
     """:data:`HOLD_S` in samples."""
-    return int(np.floor(HOLD_S / dt + 0.5))
+    return seconds_to_samples(HOLD_S, dt)
 
 
 @njit(cache=True)

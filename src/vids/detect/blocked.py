@@ -37,6 +37,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vids.model.features import seconds_to_samples
+
 #: state: G per hypothesis (throttle, brake, both), samples since the evidence last pushed
 STATE_SIZE = 4
 #: config: threshold, drift, smallest speed with evidence (m/s), hold (samples), enabled
@@ -53,7 +55,7 @@ HOLD_S = 0.3
 def blocked_config(threshold: float = np.inf, dt: float = 0.05, drift: float = DRIFT,
                    min_speed: float = MIN_SPEED, hold: float = HOLD_S, enabled: bool = True) -> np.ndarray:
     """The test's config array (``threshold`` inf: the statistic only, as calibration needs)."""
-    return np.array([threshold, drift, min_speed, np.floor(hold / dt + 0.5), 1.0 if enabled else 0.0])
+    return np.array([threshold, drift, min_speed, seconds_to_samples(hold, dt), 1.0 if enabled else 0.0])
 
 
 @njit(cache=True)

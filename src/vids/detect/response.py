@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from vids.detect.blocked import B_ON, blocked_reset, blocked_update
+from vids.model.features import seconds_to_samples
 from vids.model.response import features_step, predict_step
 
 #: state: offset b, samples since reset, g+, g-, samples since the evidence last pushed a sum over h
@@ -66,7 +67,7 @@ def response_config(drift: float, tau: float, gate: float, threshold: float, dt:
     alarm has released (no pushing sample for ``hold``), the sums restart from 0, so that a sum left
     at its cap by a long attack does not flicker on noise while it decays (for tests of lasting attacks;
     a PWM attack's next pulse is found sooner without it)."""
-    return np.array([drift, dt / tau, gate, threshold, cap_factor, np.floor(hold / dt + 0.5),
+    return np.array([drift, dt / tau, gate, threshold, cap_factor, seconds_to_samples(hold, dt),
                      1.0 if one_sided else 0.0, 1.0 if restart else 0.0], dtype=np.float64)
 
 
@@ -111,6 +112,11 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     return max(gp, gm), alarm, z
 
 
+def scratch_size(n_in: int) -> int:
+    """Scratch a runner needs: the z-scored features, the features of a hypothesis, the three ratios."""
+    return 2 * n_in + 3
+
+
 @njit(cache=True)
 def _blocked_ratios(phi, p2, zs, nb, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, accel, e0,
                     sigma, lam):
@@ -134,7 +140,7 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
                   hidden_s, target, cfg, gcfg, gst, throttle, brake, steer, speed, accel, gear, reset, out):
     """Features, prediction and tests for one sample; ``out = [e, sigma, z, p, alarm, G, blocked alarm]``
     (``alarm``: the Page test's; ``G`` the blocked-command statistic of :mod:`vids.detect.blocked`,
-    config ``gcfg``, state ``gst``)."""
+    config ``gcfg``, state ``gst``); ``zs`` scratch of :func:`scratch_size` floats."""
     if reset:
         head_count[0] = 0.0
         head_count[1] = 0.0
@@ -149,8 +155,9 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
         e = accel - a_hat
         if gcfg[B_ON] != 0.0:
             b = 0.0 if reset else st[0]  # the offset (grade, load) as the Page test tracks it
-            lam = np.zeros(3)
-            _blocked_ratios(phi, np.empty(phi.shape[0]), zs, bins.shape[0], lo, hi, mu, sd, theta_m, hidden_m,
+            d = phi.shape[0]
+            lam = zs[2 * d:2 * d + 3]  # views of the scratch: nothing allocated per sample
+            _blocked_ratios(phi, zs[d:2 * d], zs[:d], bins.shape[0], lo, hi, mu, sd, theta_m, hidden_m,
                             theta_s, hidden_s, target, accel - b, e - b, sigma, lam)
             g, g_alarm = blocked_update(gst, gcfg, lam, speed)
     p, alarm, z = page_step_z(st, cfg, e, sigma, reset, 2.0 * target[3])

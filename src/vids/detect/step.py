@@ -31,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vids.detect.isolate import HOLD_S, STATE_SIZE as _KIN_STATE, kinematic_statistics, kinematic_step
+from vids.detect.isolate import HOLD_S, STATE_SIZE as _KIN_STATE, kinematic_step
+from vids.model.features import seconds_to_samples
 
 #: the step test's window (s)
 WINDOW_S = 0.3
@@ -45,17 +46,12 @@ def step_window(dt: float) -> int:
     >>> step_window(0.05), step_window(0.1)
     (6, 3)
     """
-    return max(2, int(np.floor(WINDOW_S / dt + 0.5)))
+    return seconds_to_samples(WINDOW_S, dt, least=2)
 
 
 def hold_samples(dt: float) -> int:
     """:data:`~vids.detect.isolate.HOLD_S` in samples."""
-    return int(np.floor(HOLD_S / dt + 0.5))
-
-
-def step_statistics(trace, resets, dt: float, limit: float) -> np.ndarray:
-    """:math:`|\\kappa_k - b_k|` at the step window over a trace (NaN where it cannot be formed)."""
-    return kinematic_statistics(trace, resets, dt, step_window(dt), limit)
+    return seconds_to_samples(HOLD_S, dt)
 
 
 @njit(cache=True)

@@ -135,12 +135,15 @@ def window_alarms(verdicts: pd.DataFrame, t1: float, gamma: float) -> np.ndarray
 
 
 def _window_only(verdicts: pd.DataFrame, t1: float, gamma: float) -> np.ndarray:
+    return (np.abs(window_s1(verdicts)) > t1) & (verdicts["s2"].to_numpy(float) > gamma * t1)
+
+
+def window_s1(verdicts: pd.DataFrame) -> np.ndarray:
+    """``s1`` as the window test sees it: 0 where the verdicts mark ``automatic`` drive (it abstains there)."""
     s1 = verdicts["s1"].to_numpy(float)
-    s2 = verdicts["s2"].to_numpy(float)
-    hit = (np.abs(s1) > t1) & (s2 > gamma * t1)
     if "automatic" in verdicts:
-        hit &= ~verdicts["automatic"].to_numpy().astype(bool)
-    return hit
+        s1 = np.where(verdicts["automatic"].to_numpy().astype(bool), 0.0, s1)
+    return s1
 
 
 def _labels(trace: pd.DataFrame) -> np.ndarray:
@@ -180,8 +183,7 @@ def evaluate_runs(
     changed = [changed_samples(r.trace, sigmas) if lab.any() else np.zeros(len(lab), bool) for r, lab in zip(runs, labels)]
     alarms = [r.verdicts["alarm"].to_numpy().astype(bool) for r in runs]
     y = np.concatenate(labels)
-    s1 = np.concatenate([np.where(r.verdicts["automatic"].to_numpy().astype(bool), 0.0, r.verdicts["s1"].to_numpy(float))
-                         if "automatic" in r.verdicts else r.verdicts["s1"].to_numpy(float) for r in runs])
+    s1 = np.concatenate([window_s1(r.verdicts) for r in runs])
     s2 = np.concatenate([r.verdicts["s2"].to_numpy(float) for r in runs])
     fixed = np.concatenate([fixed_alarms(r.verdicts) for r in runs])
     th = auto_thresholds(y, s1, s2, gamma, fixed_alarm=fixed) if thresholds is None else np.asarray(thresholds, float)

@@ -77,6 +77,15 @@ def unified_pedal(throttle, brake):
 MIN_RATE_HZ, MAX_RATE_HZ = 5.0, 100.0
 
 
+def seconds_to_samples(seconds: float, dt: float, least: int = 0) -> int:
+    """``seconds`` as a whole number of samples at interval ``dt`` (rounded, at least ``least``).
+
+    >>> seconds_to_samples(0.3, 0.05), seconds_to_samples(0.3, 0.1), seconds_to_samples(0.1, 0.1, least=2)
+    (6, 3, 2)
+    """
+    return max(int(least), int(np.floor(seconds / dt + 0.5)))
+
+
 def lead_steps(dt: float, lead_s: float = LEAD_S, source: str | None = None) -> int:
     """Number of samples in the prediction lead at sample interval ``dt``: the paper's 50 ms
     rounded to whole samples, at least one (one sample ahead at 10 Hz and 5 Hz, 2 at 40 Hz).

@@ -21,7 +21,7 @@ from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
-from vids.model.features import Normaliser
+from vids.model.features import Normaliser, seconds_to_samples
 from vids.model.physics import PhysicsModel
 from vids.model.transition import norm_array
 from vids.model.yaw import YawModel
@@ -297,7 +297,7 @@ class Model:
         """The kinematic check's window (samples) and limit (m/s^2) of :mod:`vids.detect.isolate`."""
         from vids.detect.isolate import WINDOW_S, kinematic_limit
 
-        window = max(2, int(np.floor(WINDOW_S / self.sample_interval + 0.5)))
+        window = seconds_to_samples(WINDOW_S, self.sample_interval, least=2)
         return window, kinematic_limit(self.methods[method].measurement_noise, window, self.sample_interval)
 
     def automatic(self, trace: pd.DataFrame, method: str = DEFAULT_METHOD):

@@ -53,7 +53,7 @@ from vids.model.features import FEATURES, Normaliser, lead_steps
 from vids.model.mlp import n_params
 from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel
-from vids.pipeline.model import RATE_TOLERANCE, DetectorConfig, MethodFit, Model, settings_problem
+from vids.pipeline.model import DetectorConfig, MethodFit, Model, settings_problem
 from vids.pipeline.registry import DEFAULT_METHOD, METHODS
 from vids.trace.schema import ABSENT_OK
 

@@ -14,19 +14,18 @@ import numpy as np
 
 from vids.detect.calibrate import calibrate
 from vids.model.features import segments, usable_rows
+from vids.pipeline.response import WARMUP_S
 
 #: headroom of the kinematic test over its calibration on the training drives (it is not cross-fitted)
 KINEMATIC_HEADROOM = 1.5
-#: seconds at the start of each segment left out of the calibration (the filter settling from P0)
-WARMUP_S = 1.0
 
 
 def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, say=lambda msg: None):
     """``model`` with the tests that ``settings`` switch on calibrated on the attack-free ``loaded`` drives;
     their calibration records go into ``calibration``."""
+    headroom = float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM))
     if settings.get("kinematic"):
-        model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
-                                     calibration)
+        model = _with_kinematic_test(model, loaded, dt, det_cfg, headroom, calibration)
         say(f"kinematic test: threshold {model.kinematic_threshold:.4g} m/s^2")
     if settings.get("automatic"):
         from vids.detect.automatic import automatic_torque
@@ -36,8 +35,7 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
             say(f"automatic drive: a released pedal with more than {model.automatic_torque:.3g} N m of motor "
                 "torque (cruise control) pauses the pedal-based tests")
     if settings.get("step"):
-        model = _with_kinematic_test(model, loaded, dt, det_cfg, float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM)),
-                                     calibration, step=True)
+        model = _with_kinematic_test(model, loaded, dt, det_cfg, headroom, calibration, step=True)
         say(f"step test: threshold {model.step_threshold:.4g} m/s^2")
     if settings.get("stuck"):
         from vids.detect.stuck import READINGS, stuck_limits

@@ -27,7 +27,7 @@ import pandas as pd
 from vids.detect.calibrate import calibrate_false_alarms_per_hour
 from vids.detect.blocked import STATE_SIZE as BLOCKED_STATE
 from vids.detect.blocked import blocked_config
-from vids.detect.response import CFG_SIZE, STATE_SIZE, response_config, response_run, response_step
+from vids.detect.response import STATE_SIZE, response_config, response_run, response_step, scratch_size
 
 #: columns of a runner's output
 OUT_SIZE = 7
@@ -165,7 +165,7 @@ class ResponseRunner:
         self.blocked_state = np.zeros(BLOCKED_STATE)
         self.blocked_state[-1] = 1e9
         self.phi = np.zeros(self.model.n_in)
-        self.scratch = np.zeros(self.model.n_in)
+        self.scratch = np.zeros(scratch_size(self.model.n_in))
         self.out = np.zeros(OUT_SIZE)
 
     def run(self, samples: np.ndarray, resets: np.ndarray) -> np.ndarray:

@@ -44,7 +44,7 @@ from vids.estimate.noise import measurement_covariance, process_covariance
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
 from vids.model.features import (
-    Normaliser, Pairs, chronological_split, lead_steps, segments, supervised_pairs, usable_rows,
+    Normaliser, Pairs, chronological_split, lead_steps, seconds_to_samples, segments, supervised_pairs, usable_rows,
 )
 from vids.model.mlp import MlpConfig, fit_mlp, predict
 from vids.model.physics import PhysicsModel
@@ -153,7 +153,7 @@ def _window_samples(config: dict, dt: float):
     w = config["window_s"]
     if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w <= 0:
         raise SpecError(f"window_s must be a positive number of seconds, got {w!r}")
-    return max(2, int(np.floor(w / dt + 0.5)))
+    return seconds_to_samples(w, dt, least=2)
 
 
 def _channels(loaded) -> tuple[str, ...]:

@@ -55,7 +55,6 @@ INCIDENT_GAP_S = 1.0
 MAX_INCIDENTS = 500
 
 COLORS = {"alarm": "rgba(214,39,40,0.25)", "attack": "rgba(255,160,0,0.18)"}
-TESTS = ("window", "page", "response", "kinematic", "stuck")
 PALETTE = ("#1f77b4", "#2ca02c", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22")
 
 
@@ -144,16 +143,21 @@ def display_indices(y: np.ndarray, buckets: int = BUCKETS, keep: np.ndarray | No
 
 
 def alarms_by_test(verdicts: pd.DataFrame, th: Thresholds) -> dict[str, np.ndarray]:
-    """Which test alarmed on each sample: ``window`` (recomputed from ``s1``, ``s2``), ``page``, ``response``,
-    ``kinematic``, ``stuck``."""
+    """Which test alarmed on each sample: ``window`` (recomputed from ``s1``, ``s2``), then every test with a
+    ``<test>_alarm`` column of the verdicts (docs/design.md, "Verdicts"), in column order.
+
+    >>> v = pd.DataFrame({"alarm": [1, 1, 0], "s1": [9.0, 0.0, 0.0], "s2": [1.0, 0.0, 0.0],
+    ...                   "stuck_alarm": [0, 1, 0]})
+    >>> {k: a.tolist() for k, a in alarms_by_test(v, Thresholds(1.0, 0.0)).items()}
+    {'window': [True, False, False], 'stuck': [False, True, False]}
+    """
     alarm = verdicts["alarm"].to_numpy() != 0
     out = {}
     others = np.zeros(len(verdicts), bool)
-    for name, col in (("page", "page_alarm"), ("response", "response_alarm"), ("kinematic", "kinematic_alarm"),
-                      ("stuck", "stuck_alarm")):
-        if col in verdicts.columns:
-            out[name] = verdicts[col].to_numpy() != 0
-            others |= out[name]
+    for col in verdicts.columns:
+        if str(col).endswith("_alarm"):
+            hit = out[str(col)[:-len("_alarm")]] = verdicts[col].to_numpy() != 0
+            others |= hit
     s1, s2 = verdicts["s1"].to_numpy(), verdicts["s2"].to_numpy()
     with np.errstate(invalid="ignore"):
         own = (np.abs(s1) > th.t1) & (s2 > th.t2)
@@ -178,7 +182,7 @@ def incidents(verdicts: pd.DataFrame, th: Thresholds, gap_s: float = INCIDENT_GA
     attack = verdicts["attack"].to_numpy() != 0 if "attack" in verdicts.columns else None
     out = []
     for a, b in merge_runs(runs(verdicts["alarm"].to_numpy()), t, gap_s).tolist():
-        tests = [name for name in TESTS if name in by_test and by_test[name][a:b].any()]
+        tests = [name for name in by_test if by_test[name][a:b].any()]
         peaks = []
         for name in tests:
             if name not in stats:  # a test without a statistic column (kinematic, stuck)
