@@ -105,7 +105,8 @@ def test_automatic_drive_pauses_the_pedal_based_tests_in_batch_and_stream():
     tr.loc[cruise, "throttle"] = 0.0  # ... but from 20 s to 30 s the pedal rests while the motor drives
     tr.loc[cruise, "motor_torque"] = 25.0
     auto = automatic_mask(tr, 5.0, model.sample_interval)
-    assert auto[cruise.to_numpy()].all() and not auto[tr["t"].to_numpy() < 19.9].any()
+    latched = (tr["t"] >= 21.0) & (tr["t"] < 30.0)  # 1 s of the evidence latches it
+    assert auto[latched.to_numpy()].all() and not auto[tr["t"].to_numpy() < 19.9].any()
     v = model.detect(tr)
     assert (v["automatic"].to_numpy() == auto).all()
     assert v.loc[auto, "page_alarm"].sum() == 0

@@ -12,7 +12,9 @@ bias drifting in) is tracked and removed:
 with :math:`\\alpha_k = \\max(\\Delta t / \\tau, 1 / n_k)` (a running mean for the
 first :math:`\\tau` seconds after a reset, then an EWMA of time constant
 :math:`\\tau`); a sample beyond the gate does not move the offset, so an attack is
-not learned as the new normal.  Then (Page 1954)
+not learned as the new normal.  While the commands are not in control (automatic drive, a
+stop: :mod:`vids.detect.automatic`, :mod:`vids.detect.standstill`) the test pauses: its state
+waits.  Then (Page 1954)
 
 .. math::
     g^+_k = \\min(c h, \\max(0, g^+_{k-1} + z_k - \\nu)), \\qquad
@@ -57,6 +59,7 @@ CAP_FACTOR = 1.5
 SLOW_FACTOR = 0.1
 #: the alarm holds this long after the evidence last pushed (s): one event, not a flicker of alarms
 HOLD_S = 0.3
+
 
 
 def response_config(drift: float, tau: float, gate: float, threshold: float, dt: float,
@@ -137,15 +140,26 @@ def _blocked_ratios(phi, p2, zs, nb, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
 
 @njit(cache=True)
 def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
-                  hidden_s, target, cfg, gcfg, gst, throttle, brake, steer, speed, accel, gear, reset, out):
+                  hidden_s, target, cfg, gcfg, gst, throttle, brake, steer, speed, accel, gear, reset, pause, out):
     """Features, prediction and tests for one sample; ``out = [e, sigma, z, p, alarm, G, blocked alarm]``
     (``alarm``: the Page test's; ``G`` the blocked-command statistic of :mod:`vids.detect.blocked`,
-    config ``gcfg``, state ``gst``); ``zs`` scratch of :func:`scratch_size` floats."""
+    config ``gcfg``, state ``gst``); ``zs`` scratch of :func:`scratch_size` floats.  ``pause``: the
+    commands are not in control (automatic drive, a stop): the command history moves on, the tests' states
+    do not, and nothing is reported (``e`` NaN, no statistic, no alarm)."""
     if reset:
         head_count[0] = 0.0
         head_count[1] = 0.0
         blocked_reset(gst)
     ok = features_step(ring, head_count, bins, n_gears, throttle, brake, steer, speed, gear, phi)
+    if pause:
+        if reset:
+            page_step_z(st, cfg, np.nan, np.nan, True, 1.0)
+        out[0] = np.nan
+        out[1] = np.nan
+        out[2] = np.nan
+        for i in range(3, 7):
+            out[i] = 0.0
+        return
     e = np.nan
     sigma = np.nan
     g = 0.0
@@ -172,9 +186,10 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
 
 @njit(cache=True)
 def response_run(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
-                 hidden_s, target, cfg, gcfg, gst, samples, resets, out):
+                 hidden_s, target, cfg, gcfg, gst, samples, resets, pauses, out):
     """:func:`response_step` over rows ``(throttle, brake, steer, speed, accel, gear)`` into ``out`` (n, 7)."""
     for k in range(samples.shape[0]):
         s = samples[k]
         response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
-                      hidden_s, target, cfg, gcfg, gst, s[0], s[1], s[2], s[3], s[4], s[5], resets[k], out[k])
+                      hidden_s, target, cfg, gcfg, gst, s[0], s[1], s[2], s[3], s[4], s[5], resets[k], pauses[k],
+                      out[k])

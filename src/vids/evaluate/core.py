@@ -130,7 +130,7 @@ def fixed_alarms(verdicts: pd.DataFrame) -> np.ndarray:
 
 def window_alarms(verdicts: pd.DataFrame, t1: float, gamma: float) -> np.ndarray:
     """The detector's alarms had the window test run at ``t1`` (the other tests unchanged; the window test
-    abstains where the verdicts mark ``automatic`` drive)."""
+    abstains where the verdicts mark ``automatic`` drive or ``stopping``)."""
     return _window_only(verdicts, t1, gamma) | fixed_alarms(verdicts)
 
 
@@ -139,10 +139,12 @@ def _window_only(verdicts: pd.DataFrame, t1: float, gamma: float) -> np.ndarray:
 
 
 def window_s1(verdicts: pd.DataFrame) -> np.ndarray:
-    """``s1`` as the window test sees it: 0 where the verdicts mark ``automatic`` drive (it abstains there)."""
+    """``s1`` as the window test sees it: 0 where the verdicts mark ``automatic`` drive or ``stopping`` (it
+    abstains there)."""
     s1 = verdicts["s1"].to_numpy(float)
-    if "automatic" in verdicts:
-        s1 = np.where(verdicts["automatic"].to_numpy().astype(bool), 0.0, s1)
+    for col in ("automatic", "stopping"):
+        if col in verdicts:
+            s1 = np.where(verdicts[col].to_numpy().astype(bool), 0.0, s1)
     return s1
 
 

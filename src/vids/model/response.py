@@ -16,10 +16,13 @@ its training mean; beyond the envelope the scale is inflated by
 :math:`1 + 2 \sum_i |\phi_i - \mathrm{clip}(\phi_i)| / s_i`, since the model is then guessing):
 
 .. math::
-    \\hat a_k = f_\\mu(\\phi_k), \\qquad e_k = a_k - \\hat a_k, \\qquad
+    \\hat a_k = \\mathrm{clip}\\big(f_\\mu(\\phi_k), a_{min}, a_{max}\\big), \\qquad e_k = a_k - \\hat a_k, \\qquad
     \\hat\\sigma_k = c\\, e^{f_\\sigma(\\phi_k)}
 
-``f_mu`` and ``f_sigma`` are ReLU MLPs (:mod:`vids.model.net`); ``f_sigma`` is the
+(:math:`[a_{min}, a_{max}]` the range of the training responses: the network extrapolates a
+full-pedal launch that the training drives held only briefly far beyond the drivetrain's limit,
+8.4 m/s^2 where the i3 does 4.1; unclipped, that residual drags the response test's offset
+tracker for the following seconds.)  ``f_mu`` and ``f_sigma`` are ReLU MLPs (:mod:`vids.model.net`); ``f_sigma`` is the
 heteroscedastic scale, fitted to :math:`\\log(|e| + \\epsilon)`: the model's error
 is larger in a kick-down or coming to a stop than at a cruise, and the test
 (:mod:`vids.detect.response`) weighs each residual by what is normal *for these
@@ -142,7 +145,8 @@ def features_run(ring, head_count, bins, n_gears, samples, resets, phi, ok):
 
 @njit(cache=True)
 def predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, z):
-    """``(a_hat, sigma_hat)`` for one feature row; ``target = [mean, scale, c, floor]``; ``z`` scratch."""
+    """``(a_hat, sigma_hat)`` for one feature row; ``target = [mean, scale, c, floor, low, high]``; ``z``
+    scratch."""
     d = phi.shape[0]
     outside = 0.0
     for i in range(d):
@@ -150,6 +154,9 @@ def predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, targ
         outside += abs(phi[i] - v) / sd[i]
         z[i] = (v - mu[i]) / sd[i]
     a = net_forward(theta_m, d, hidden_m, z) * target[1] + target[0]
+    # never more than the car was seen to do: a full-pedal launch the training drives held only briefly
+    # is extrapolated by the network far beyond the drivetrain's limit
+    a = min(max(a, target[4]), target[5])
     ls = net_forward(theta_s, d, hidden_s, z)
     ls = min(max(ls, -20.0), 5.0)
     # never surer than RELATIVE_FLOOR of the predicted response (a tyre or a powertrain near its limit);
@@ -164,8 +171,9 @@ class ResponseModel:
 
     ``bins`` the lag bins in samples, ``n_gears`` 0 when the model does not use the
     gear; ``low``/``high`` the training envelope, ``mean``/``scale`` the z-score of
-    the features; ``target`` = ``[mean, scale, c, floor]`` (acceleration z-score,
-    scale calibration, the smallest scale in m/s^2).
+    the features; ``target`` = ``[mean, scale, c, floor, low, high]`` (acceleration z-score,
+    scale calibration, the smallest scale in m/s^2, the range of the training responses that
+    bounds the prediction).
     """
 
     bins: np.ndarray

@@ -144,6 +144,9 @@ class Model:
     #: driving torque (N m) above which a released pedal means automatic drive (:mod:`vids.detect.automatic`;
     #: inf when off or the training logs had no motor torque)
     automatic_torque: float = float("inf")
+    #: below this filter speed (m/s), with the accelerator released, the window and Page tests abstain
+    #: (:mod:`vids.detect.standstill`; 0 when off)
+    stop_speed: float = 0.0
     #: the blocked-command test's threshold (inf when off; :mod:`vids.detect.blocked`, run with the response test)
     blocked_threshold: float = float("inf")
 
@@ -308,6 +311,15 @@ class Model:
         from vids.detect.automatic import automatic_mask
 
         return automatic_mask(trace, self.automatic_torque, self.sample_interval)
+
+    def stopping(self, trace: pd.DataFrame, speed: np.ndarray, method: str = DEFAULT_METHOD):
+        """The coming-to-a-stop mask (:mod:`vids.detect.standstill`) at the filter's ``speed`` for ``method``
+        (learned estimator only), or None (off)."""
+        if method != "ukf-mlp" or not self.stop_speed > 0.0:
+            return None
+        from vids.detect.standstill import stopping_mask
+
+        return stopping_mask(trace["throttle"].to_numpy(dtype=np.float64), speed, self.stop_speed)
 
     def step_settings(self, method: str = DEFAULT_METHOD):
         """``(window, limit, threshold, hold)`` of the step test for ``method`` (learned estimator only), or None."""

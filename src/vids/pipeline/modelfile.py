@@ -156,6 +156,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "kinematic_threshold": model.kinematic_threshold,
         "blocked_threshold": model.blocked_threshold if np.isfinite(model.blocked_threshold) else None,
         "automatic_torque": model.automatic_torque if np.isfinite(model.automatic_torque) else None,
+        "stop_speed": model.stop_speed if model.stop_speed > 0 else None,
         "step_threshold": model.step_threshold if np.isfinite(model.step_threshold) else None,
         "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},
@@ -182,6 +183,11 @@ def _positive_or_off(src, header, key: str) -> float:
     if not _is_number(h) or h <= 0:
         _fail(src, f"{key} must be a positive number or null, got {h!r}")
     return float(h)
+
+
+def _off_zero(value: float) -> float:
+    """A setting whose "off" is 0 rather than inf."""
+    return 0.0 if np.isinf(value) else value
 
 
 def _stuck(src, header) -> tuple:
@@ -232,9 +238,15 @@ def _response(src, header, arrays, dt, key="response"):
     vec = {k: _finite_vector(src, rh[k], d, f"response {k}") for k in _RESPONSE_VECTORS}
     if np.any(vec["scale"] <= 0) or np.any(vec["low"] > vec["high"]):
         _fail(src, "response scales must be positive and low <= high")
-    target = _finite_vector(src, rh["target"], 4, "response target")
+    raw = rh["target"]
+    # files written before the prediction was bounded carry 4 numbers: no bound
+    target = _finite_vector(src, raw, 4 if isinstance(raw, list) and len(raw) == 4 else 6, "response target")
+    if len(target) == 4:
+        target = np.r_[target, -1e9, 1e9]
     if target[1] <= 0 or target[2] <= 0 or target[3] <= 0:
         _fail(src, "response target scale, c and floor must be positive")
+    if target[4] > target[5]:
+        _fail(src, "response target low must be <= high")
     cfg = rh["config"]
     if not isinstance(cfg, dict) or set(cfg) != set(ResponseConfig.__dataclass_fields__):
         _fail(src, f"response config must have the fields {sorted(ResponseConfig.__dataclass_fields__)}")
@@ -523,4 +535,5 @@ def _build(src, header, arrays) -> Model:
                  stuck_limits=_stuck(src, header),
                  step_threshold=_positive_or_off(src, header, "step_threshold"),
                  automatic_torque=_positive_or_off(src, header, "automatic_torque"),
+                 stop_speed=_off_zero(_positive_or_off(src, header, "stop_speed")),
                  blocked_threshold=_positive_or_off(src, header, "blocked_threshold"))

@@ -26,7 +26,9 @@ from vids.estimate.gating import gated_names
 from vids.detect.isolate import KINEMATIC as _KINEMATIC
 from vids.detect.isolate import suspect_names, suspect_step, with_lateral
 from vids.detect.automatic import automatic_step
+from vids.detect.automatic import new_state as new_auto_state
 from vids.detect.automatic import hold_samples as automatic_hold
+from vids.detect.standstill import stopping
 from vids.detect.page import page_cap, page_step
 from vids.detect.step import STATE_SIZE as _STEP_STATE
 from vids.detect.step import step_step
@@ -126,7 +128,8 @@ class Monitor:
         self._auto_on = method == "ukf-mlp" and math.isfinite(model.automatic_torque)
         self._auto_h = float(model.automatic_torque)
         self._auto_hold = automatic_hold(model.sample_interval)
-        self._auto = np.full(1, 1e9)
+        self._auto = new_auto_state()
+        self._stop_speed = float(model.stop_speed) if method == "ukf-mlp" else 0.0
         self._step = model.step_settings(method)
         if self._step is not None:
             self._step_ring = np.zeros((self._step[0] + 1, 2))
@@ -170,7 +173,7 @@ class Monitor:
         self._iso_ring[:] = 0.0
         self._iso_state[:] = 0.0
         self._stuck[:] = np.nan
-        self._auto[:] = 1e9
+        self._auto[:] = new_auto_state()
         if self._step is not None:
             self._step_ring[:] = 0.0
             self._step_state[:] = 0.0
@@ -204,21 +207,25 @@ class Monitor:
         auto = False
         if self._auto_on:
             tq = g("motor_torque", _NAN)
-            if automatic_step(self._auto, values[0], _NAN if tq is None else float(tq), self._auto_h,
-                              self._auto_hold):
-                alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
-                auto = True
+            auto = automatic_step(self._auto, values[0], _NAN if tq is None else float(tq), self._auto_h,
+                                  *self._auto_hold)
+        stopped = self._stop_speed > 0.0 and stopping(values[0], o[K.O_X], self._stop_speed)
+        abstain = auto or stopped
+        if abstain:
+            alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
         page = 0.0
         if self._page_on:
             page = page_step(self._page, o[K.O_R], o[K.O_R + 1], o[K.O_R + 2], *self._page_args,
-                             restart or auto, self._page_cap)
-            alarm = alarm or (page > self._page_h and not auto)
+                             restart or abstain, self._page_cap)
+            if abstain:
+                page = 0.0  # abstains (as in batch): no statistic, no alarm
+            alarm = alarm or page > self._page_h
         response = 0.0
         e_response = z_response = _NAN
         if self._response is not None:
             gear = g("gear", _NAN)
             res = self._response.step(values[0], values[1], values[2], o[K.O_X], values[5],
-                                      _NAN if gear is None else float(gear), restart)
+                                      _NAN if gear is None else float(gear), restart, abstain)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             e_response, z_response = float(res[0]), float(res[2])

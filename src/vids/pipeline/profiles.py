@@ -99,6 +99,7 @@ PROFILES: dict[str, Profile] = {
                           "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
                           "kinematic": True, "lateral": True, "stuck": True, "step": True, "automatic": True, "blocked": True,
+                          "standstill": True,
                       }),
 }
 

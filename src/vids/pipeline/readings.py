@@ -34,6 +34,10 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
         if np.isfinite(model.automatic_torque):
             say(f"automatic drive: a released pedal with more than {model.automatic_torque:.3g} N m of motor "
                 "torque (cruise control) pauses the pedal-based tests")
+    if settings.get("standstill"):
+        from vids.detect.standstill import STOP_SPEED
+
+        model = replace(model, stop_speed=STOP_SPEED)
     if settings.get("step"):
         model = _with_kinematic_test(model, loaded, dt, det_cfg, headroom, calibration, step=True)
         say(f"step test: threshold {model.step_threshold:.4g} m/s^2")

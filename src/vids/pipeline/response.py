@@ -128,8 +128,9 @@ def fit_response(traces: list[pd.DataFrame], dt: float, max_gap: float, config: 
     ym, ys = float(y.mean()), float(y.std()) or 1.0
     zx, zv = (np.clip(x, lo, hi) - mu) / sd, (np.clip(xv, lo, hi) - mu) / sd
     mean_fit = fit_net(zx, (y - ym) / ys, zv, (yv - ym) / ys, config.hidden, rng, max_epochs=config.max_epochs)
-    e = y - (net_predict(mean_fit.theta, mean_fit.n_in, mean_fit.hidden, zx) * ys + ym)
-    ev = yv - (net_predict(mean_fit.theta, mean_fit.n_in, mean_fit.hidden, zv) * ys + ym)
+    y_lo, y_hi = float(min(y.min(), yv.min())), float(max(y.max(), yv.max()))
+    e = y - np.clip(net_predict(mean_fit.theta, mean_fit.n_in, mean_fit.hidden, zx) * ys + ym, y_lo, y_hi)
+    ev = yv - np.clip(net_predict(mean_fit.theta, mean_fit.n_in, mean_fit.hidden, zv) * ys + ym, y_lo, y_hi)
     eps = 0.1 * float(np.median(np.abs(e))) + 1e-6
     hs = max(config.hidden // 2, 2)
     scale_fit = fit_net(zx, np.log(np.abs(e) + eps), zv, np.log(np.abs(ev) + eps), hs, rng,
@@ -140,7 +141,7 @@ def fit_response(traces: list[pd.DataFrame], dt: float, max_gap: float, config: 
     # half the typical scale (a robust standard deviation of the residuals)
     floor = 0.5 * float(np.median(np.abs(e))) / 0.6745
     return ResponseModel(bins, n_gears, lo, hi, mu, sd, mean_fit.theta, mean_fit.hidden, scale_fit.theta,
-                         scale_fit.hidden, np.array([ym, ys, c, floor]))
+                         scale_fit.hidden, np.array([ym, ys, c, floor, y_lo, y_hi]))
 
 
 class ResponseRunner:
@@ -168,17 +169,19 @@ class ResponseRunner:
         self.scratch = np.zeros(scratch_size(self.model.n_in))
         self.out = np.zeros(OUT_SIZE)
 
-    def run(self, samples: np.ndarray, resets: np.ndarray) -> np.ndarray:
-        """``(n, 7)``: ``e, sigma, z, p, alarm, G, blocked alarm`` per row of ``(n, 6)`` samples."""
+    def run(self, samples: np.ndarray, resets: np.ndarray, pauses: np.ndarray | None = None) -> np.ndarray:
+        """``(n, 7)``: ``e, sigma, z, p, alarm, G, blocked alarm`` per row of ``(n, 6)`` samples; where
+        ``pauses`` the test abstains (:func:`vids.detect.response.response_step`)."""
         out = np.empty((len(samples), OUT_SIZE))
+        pauses = np.zeros(len(samples), dtype=np.bool_) if pauses is None else pauses
         response_run(self.ring, self.head_count, self.state, self.phi, self.scratch, *self._fixed,
                      self.blocked_state, np.ascontiguousarray(samples, dtype=np.float64),
-                     np.ascontiguousarray(resets, dtype=np.bool_), out)
+                     np.ascontiguousarray(resets, dtype=np.bool_), np.ascontiguousarray(pauses, dtype=np.bool_), out)
         return out
 
-    def step(self, throttle, brake, steer, speed, accel, gear, reset) -> np.ndarray:
+    def step(self, throttle, brake, steer, speed, accel, gear, reset, pause: bool = False) -> np.ndarray:
         response_step(self.ring, self.head_count, self.state, self.phi, self.scratch, *self._fixed,
-                      self.blocked_state, throttle, brake, steer, speed, accel, gear, reset, self.out)
+                      self.blocked_state, throttle, brake, steer, speed, accel, gear, reset, pause, self.out)
         return self.out
 
 

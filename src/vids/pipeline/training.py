@@ -88,6 +88,7 @@ _KEYS = {
     "response_epochs": ("response", "max_epochs"), "response_cross_fit": ("response", "cross_fit"),
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
     "stuck": ("kinematic", None), "step": ("kinematic", None), "automatic": ("kinematic", None),
+    "standstill": ("kinematic", None),
     "blocked": ("kinematic", None),
 }
 

@@ -3,7 +3,8 @@
 One step after the kernel, shared by :meth:`vids.pipeline.model.Model.detect` and the fleet
 (:mod:`vids.fleet`); :class:`vids.pipeline.monitor.Monitor` runs the same tests sample by sample
 (a test shows they agree bit for bit).  In order: automatic drive (:mod:`vids.detect.automatic`)
-masks the window test and restarts the Page test; the Page CUSUM on the acceleration innovation
+and coming to a stop (:mod:`vids.detect.standstill`) mask the window test, restart the Page
+test and pause the command-response test; the Page CUSUM on the acceleration innovation
 (:mod:`vids.detect.page`); the command-response and lateral tests (:mod:`vids.pipeline.response`);
 the step test (:mod:`vids.detect.step`); the suspect rule with the kinematic test
 (:mod:`vids.detect.isolate`); the stuck-reading test (:mod:`vids.detect.stuck`), whose channel
@@ -28,20 +29,27 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
 
     table = verdict_table(trace, out, model.channels)
     auto = model.automatic(trace, method)
+    stop = model.stopping(trace, out[:, K.O_X], method)
     restart = out[:, K.O_RESET] != 0.0
-    if auto is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
+    if auto is not None:
         table["automatic"] = auto.astype(np.int8)
-        table["alarm"] = (table["alarm"].to_numpy() & ~auto).astype(np.int8)
-        restart = restart | auto
+    if stop is not None:
+        table["stopping"] = stop.astype(np.int8)
+    abstain = auto if stop is None else (stop if auto is None else auto | stop)
+    if abstain is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
+        table["alarm"] = (table["alarm"].to_numpy() & ~abstain).astype(np.int8)
+        restart = restart | abstain
     if model.page.enabled:  # the Page test runs on the residuals the estimator emitted
         h = model.page_threshold(method)
         stat = page_statistic(out[:, K.O_R:K.O_R + 3], restart, model.page, page_cap(h))
-        hit = stat > h if auto is None else (stat > h) & ~auto
+        if abstain is not None:
+            stat[abstain] = 0.0  # abstains: no statistic (the sums restart), no alarm
+        hit = stat > h
         at = table.columns.get_loc("bridged") + 1
         table.insert(at, "page", stat)
         table.insert(at + 1, "page_alarm", hit.astype(np.int8))
         table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
-    res = response_test(model, table, trace, out, method, "response")
+    res = response_test(model, table, trace, out, method, "response", abstain)
     e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     lateral = response_test(model, table, trace, out, method, "lateral")
     step = step_alarms(model, trace, out, method)
@@ -65,9 +73,11 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     table.insert(table.columns.get_loc("bridged") + 1, "suspect", [names[c] for c in codes])
     return table
 
-def response_test(model, table, trace, out, method: str, name: str):
+def response_test(model, table, trace, out, method: str, name: str, pause=None):
     """Run the ``response`` or ``lateral`` test on the filter's speed (a gated, zeroed or spoofed reading
     does not enter); add its ``r_<name>``, ``<name>``, ``<name>_alarm`` columns and OR its alarm in.
+    Where ``pause`` (automatic drive, a stop) holds, the test abstains (its state waits): the pedals are not
+    in command.
     Returns its ``(n, 5)`` outputs, or None when the model has no such test."""
     lateral = name == "lateral"
     runner = model.response_runner(method, lateral=lateral)
@@ -77,7 +87,8 @@ def response_test(model, table, trace, out, method: str, name: str):
 
     samples = response_samples(trace, "yaw_rate" if lateral else "accel")
     samples[:, 3] = out[:, K.O_X]
-    res = runner.run(samples, out[:, K.O_RESET] != 0.0)
+    resets = out[:, K.O_RESET] != 0.0
+    res = runner.run(samples, resets, pause)
     hit = res[:, 4] != 0.0
     table["r_" + name] = res[:, 0]
     table[name] = res[:, 3]

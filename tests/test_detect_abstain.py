@@ -1,0 +1,111 @@
+"""Where the pedal-based tests abstain (automatic drive, coming to a stop) and the bounded response model."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from _plant import drive, trained_model
+import vids
+from vids.detect.automatic import PEDAL_REST, automatic_mask
+from vids.evaluate.core import fixed_alarms, window_alarms
+
+
+@pytest.fixture(scope="module")
+def robust():
+    return trained_model(profile="robust")
+
+
+def test_automatic_drive_latches_through_the_cruise_controls_regeneration(robust):
+    model = replace(robust, automatic_torque=5.0)
+    tr = drive(40.0, seed=36)
+    tr["motor_torque"] = 40.0 * tr["throttle"] - 10.0
+    t = tr["t"].to_numpy()
+    cruise = (t >= 15.0) & (t < 30.0)
+    tr.loc[cruise, "throttle"] = 0.0
+    tr.loc[cruise, "motor_torque"] = np.where(t[cruise] < 20.0, 25.0, -30.0)  # drives, then regenerates
+    blip = (t >= 5.0) & (t < 5.2)  # a lift-off whose torque lingers for less than a second: no latch
+    tr.loc[blip, "throttle"] = 0.0
+    tr.loc[blip, "motor_torque"] = 25.0
+    auto = automatic_mask(tr, 5.0, model.sample_interval)
+    assert auto[(t >= 16.1) & (t < 30.0)].all()  # latched 1 s after the evidence began, through the regeneration
+    assert not auto[t < 15.0].any()
+    pressed = np.flatnonzero((t >= 30.0) & (tr["throttle"].to_numpy() > PEDAL_REST))
+    if len(pressed):  # only the accelerator ends it, then the hold
+        assert not auto[t > t[pressed[0]] + 3.1].any()
+    v = model.detect(tr)
+    assert (v["automatic"].to_numpy() == auto).all()
+    assert (v.loc[auto, "response"] == 0.0).all()  # the command-response test abstains while it holds
+    assert v.loc[auto, "page_alarm"].sum() == 0
+    mon = model.monitor()
+    stream = [mon.step(r) for r in tr.to_dict("records")]
+    assert [s.alarm for s in stream] == v["alarm"].astype(bool).tolist()
+    assert [s.response for s in stream] == v["response"].tolist()
+
+
+def test_the_window_and_page_tests_abstain_at_a_stop_in_batch_and_stream(robust):
+    assert robust.stop_speed > 0.0
+    tr = drive(60.0, seed=37)
+    t = tr["t"].to_numpy()
+    brake = (t >= 25.0) & (t < 30.0)  # the driver brakes to a stop and waits
+    stop = (t >= 30.0) & (t < 40.0)
+    v0 = float(tr.loc[np.flatnonzero(brake)[0], "speed"])
+    tr.loc[brake | stop, "throttle"] = 0.0
+    tr.loc[brake | stop, "brake"] = 0.3
+    tr.loc[brake, "speed"] = v0 * (30.0 - t[brake]) / 5.0
+    tr.loc[brake, "accel"] = -v0 / 5.0
+    tr.loc[stop, "speed"] = 0.0
+    tr.loc[stop, "accel"] = np.where(t[stop] < 30.3, 1.5, 0.0)  # the body pitches back as the car stops
+    v = robust.detect(tr)
+    stopping = v["stopping"].to_numpy().astype(bool)
+    assert stopping[(t >= 29.9) & (t < 40.0)].all()
+    assert (tr.loc[stopping, "throttle"] <= PEDAL_REST).all()
+    assert (v.loc[stopping, "page"] == 0.0).all()
+    # the window test (what the model file's t1 would flag) is silent there; what alarms is another test's
+    t1, gamma = robust.threshold(), robust.gamma()
+    window = window_alarms(v, t1, gamma) & ~fixed_alarms(v)
+    assert not window[stopping].any()
+    assert (v["alarm"].to_numpy().astype(bool)[stopping] == fixed_alarms(v)[stopping]).all()
+    off = replace(robust, stop_speed=0.0).detect(tr)
+    assert "stopping" not in off and (np.abs(off["s1"].to_numpy()[stopping]) > 0).any()
+    mon = robust.monitor()
+    assert [mon.step(r).alarm for r in tr.to_dict("records")] == v["alarm"].astype(bool).tolist()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-50.0, 50.0), min_size=1, max_size=1), st.integers(0, 2**31 - 1))
+def test_the_response_prediction_never_leaves_the_training_range(scale, seed):
+    from vids.model.response import predict_step
+
+    r = trained_model(profile="robust").response
+    lo, hi = r.target[4], r.target[5]
+    assert lo < hi
+    rng = np.random.default_rng(seed)
+    phi = r.mean + scale[0] * r.scale * rng.standard_normal(len(r.mean))
+    a, sigma = predict_step(phi, r.low, r.high, r.mean, r.scale, r.theta_mean, r.hidden_mean, r.theta_scale,
+                            r.hidden_scale, r.target, np.zeros(max(len(phi), r.hidden_mean, r.hidden_scale) + 8))
+    assert lo <= a <= hi and sigma > 0
+
+
+def test_a_model_file_without_the_response_bounds_loads_unbounded(robust, tmp_path):
+    path = tmp_path / "m.vids"
+    robust.save(path)
+    with zipfile.ZipFile(path) as zf:
+        parts = {n: zf.read(n) for n in zf.namelist()}
+    header = json.loads(parts["header.json"])
+    assert len(header["response"]["target"]) == 6
+    header["response"]["target"] = header["response"]["target"][:4]  # as files before the bound were written
+    parts["header.json"] = json.dumps(header).encode()
+    old = tmp_path / "old.vids"
+    with zipfile.ZipFile(old, "w") as zf:
+        for n, b in parts.items():
+            zf.writestr(n, b)
+    m = vids.load_model(old)
+    assert m.response.target[4] < -1e8 and m.response.target[5] > 1e8
+    np.testing.assert_array_equal(m.response.target[:4], robust.response.target[:4])
