@@ -53,7 +53,8 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
                  "lateral_alarm"] if robust_ukf else [])
     kinematic = ["step_alarm", "kinematic_alarm", "stuck_alarm"] if robust_ukf else []
     assert list(batch.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
-                                   "missing", "reset", "bridged", "suspect", *page, "attack", *response, *kinematic]
+                                   "missing", "reset", "bridged", "suspect", *page, "attack",
+                                   *(["stopping"] if robust_ukf else []), *response, *kinematic]
     assert [v.suspect for v in stream] == batch["suspect"].tolist()
 
 
