@@ -57,14 +57,15 @@ def test_the_window_and_page_tests_abstain_at_a_stop_in_batch_and_stream(robust)
     stop = (t >= 30.0) & (t < 40.0)
     v0 = float(tr.loc[np.flatnonzero(brake)[0], "speed"])
     tr.loc[brake | stop, "throttle"] = 0.0
-    tr.loc[brake | stop, "brake"] = 0.3
+    tr.loc[brake, "brake"] = 0.3
+    tr.loc[stop, "brake"] = 0.0  # released at the standstill (or a log without the brake)
     tr.loc[brake, "speed"] = v0 * (30.0 - t[brake]) / 5.0
     tr.loc[brake, "accel"] = -v0 / 5.0
     tr.loc[stop, "speed"] = 0.0
     tr.loc[stop, "accel"] = np.where(t[stop] < 30.3, 1.5, 0.0)  # the body pitches back as the car stops
     v = robust.detect(tr)
     stopping = v["stopping"].to_numpy().astype(bool)
-    assert stopping[(t >= 29.9) & (t < 40.0)].all()
+    assert stopping[(t >= 30.0) & (t < 40.0)].all() and not stopping[brake].any()  # the brake is in command
     assert (tr.loc[stopping, "throttle"] <= PEDAL_REST).all()
     assert (v.loc[stopping, "page"] == 0.0).all()
     # the window test (what the model file's t1 would flag) is silent there; what alarms is another test's

@@ -319,7 +319,8 @@ class Model:
             return None
         from vids.detect.standstill import stopping_mask
 
-        return stopping_mask(trace["throttle"].to_numpy(dtype=np.float64), speed, self.stop_speed)
+        return stopping_mask(trace["throttle"].to_numpy(dtype=np.float64), trace["brake"].to_numpy(dtype=np.float64),
+                             speed, self.stop_speed)
 
     def step_settings(self, method: str = DEFAULT_METHOD):
         """``(window, limit, threshold, hold)`` of the step test for ``method`` (learned estimator only), or None."""

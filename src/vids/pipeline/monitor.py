@@ -209,7 +209,7 @@ class Monitor:
             tq = g("motor_torque", _NAN)
             auto = automatic_step(self._auto, values[0], _NAN if tq is None else float(tq), self._auto_h,
                                   *self._auto_hold)
-        stopped = self._stop_speed > 0.0 and stopping(values[0], o[K.O_X], self._stop_speed)
+        stopped = self._stop_speed > 0.0 and stopping(values[0], values[1], o[K.O_X], self._stop_speed)
         abstain = auto or stopped
         if abstain:
             alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
