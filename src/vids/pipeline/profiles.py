@@ -37,13 +37,16 @@ A profile is a named set of training keywords; keywords given to
     short window cannot tell from a gear shift at 1 false alarm per hour;
   * the command-response test (:mod:`vids.pipeline.response`): acceleration predicted from
     the commands of the last second, the speed and the gear when logged, never from the
-    measured acceleration; a Page CUSUM on its normalised residual;
+    measured acceleration; a Page CUSUM on its normalised residual (only when the logs have a brake
+    channel: without it, an unlogged brake and another pedal map look like attacks);
   * the blocked-command test (:mod:`vids.detect.blocked`): the same model with the commands zeroed;
     a likelihood ratio says when the car moves as if it got no commands;
   * the kinematic test (:mod:`vids.detect.isolate`): speed and accelerometer must agree;
   * the step test (:mod:`vids.detect.step`): the kinematic check over 0.3 s, for a reading that jumps;
   * automatic drive (:mod:`vids.detect.automatic`): with a motor-torque channel, a released pedal
-    with driving torque (cruise control) pauses the pedal-based tests;
+    with driving torque (cruise control) pauses the pedal-based tests until the accelerator is pressed;
+  * coming to a stop (:mod:`vids.detect.standstill`): with neither pedal pressed below 1 m/s, the
+    pedal-based tests abstain;
   * the stuck-reading test (:mod:`vids.detect.stuck`): a reading that repeats one value exactly
     for longer than attack-free driving ever did, while the car moves;
   * thresholds cross-fitted on held-out folds (:mod:`vids.pipeline.crosscal`);

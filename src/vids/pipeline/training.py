@@ -336,37 +336,40 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
                                         for m, f in model.methods.items()})
         say("calibrated Page CUSUM thresholds h: " + ", ".join(f"{m} {h:.4g}" for m, h in page_thresholds.items()))
     resp_cfg = groups["response"]
-    if resp_cfg.enabled:
+    rng = np.random.default_rng([int(seed), 7])
+    clean = [tr for _, tr in loaded]
+    # without a brake channel the commands do not say what the car should do: an unlogged brake reads as
+    # less acceleration than commanded and another pedal map (a drive mode) as more; trained on the i3's
+    # trips A07-A12, the response test raised 167 false alarms per hour on A01-A06 (docs/results.md)
+    if resp_cfg.enabled and "brake" not in channels:
+        say("command-response test: off (the training logs have no brake channel)")
+    elif resp_cfg.enabled:
         use_gear = all("gear" in tr.columns and np.isfinite(tr["gear"].to_numpy(dtype=float)).all() for _, tr in loaded)
-        rng = np.random.default_rng([int(seed), 7])
-        clean = [tr for _, tr in loaded]
         try:
             resp = fit_response(clean, dt, max_gap, resp_cfg, rng, use_gear)
         except ValueError as exc:
             raise InputError(f"cannot fit the command-response model: {exc}; give longer or more traces") from None
         h, record = calibrate_response(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour, rng,
-                                       use_gear, one_sided="brake" not in channels)
+                                       use_gear)
         calibration["ukf-mlp/response"] = record
         model = replace(model, response=resp, response_config=resp_cfg, response_threshold=h,
                         channels=model.channels + (("gear",) if use_gear else ()))
         say(f"command-response test: {resp.n_in} inputs{' (with gear)' if use_gear else ''}, threshold h {h:.4g}")
-        # without a brake channel less acceleration than the throttle asks for may be an unlogged brake:
-        # "the commands were blocked" cannot be told from it (as for the one-sided response test)
-        if settings.get("blocked") and "brake" in channels:
+        if settings.get("blocked"):
             hb, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
-                                        BLOCKED_HEADROOM, one_sided="brake" not in channels)
+                                        BLOCKED_HEADROOM)
             calibration["ukf-mlp/blocked"] = rec
             model = replace(model, blocked_threshold=hb)
             say(f"blocked-command test: threshold {hb:.4g}")
-        if settings.get("lateral") and "steer" in channels and "yaw_rate" in channels:
-            lat = fit_response(clean, dt, max_gap, resp_cfg, rng, False, "yaw_rate")
-            # the lateral model's tails are heavier (tyre nonlinearity in tight urban turns): more headroom
-            lat_cfg = replace(resp_cfg, headroom=max(resp_cfg.headroom, LATERAL_HEADROOM))
-            hl, rec = calibrate_response(lat, lat_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour, rng, False,
-                                         signal="yaw_rate")
-            calibration["ukf-mlp/lateral"] = rec
-            model = replace(model, lateral=lat, lateral_threshold=hl)
-            say(f"lateral response test: threshold h {hl:.4g}")
+    if resp_cfg.enabled and settings.get("lateral") and "steer" in channels and "yaw_rate" in channels:
+        lat = fit_response(clean, dt, max_gap, resp_cfg, rng, False, "yaw_rate")
+        # the lateral model's tails are heavier (tyre nonlinearity in tight urban turns): more headroom
+        lat_cfg = replace(resp_cfg, headroom=max(resp_cfg.headroom, LATERAL_HEADROOM))
+        hl, rec = calibrate_response(lat, lat_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour, rng, False,
+                                     signal="yaw_rate")
+        calibration["ukf-mlp/lateral"] = rec
+        model = replace(model, lateral=lat, lateral_threshold=hl)
+        say(f"lateral response test: threshold h {hl:.4g}")
     model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say)
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
