@@ -44,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vids.detect.blocked import B_ON, blocked_reset, blocked_update
+from vids.detect.blocked import B_ON, B_VMIN, blocked_reset, blocked_update
 from vids.model.features import seconds_to_samples
 from vids.model.response import features_step, predict_step
 
@@ -171,8 +171,13 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
             b = 0.0 if reset else st[0]  # the offset (grade, load) as the Page test tracks it
             d = phi.shape[0]
             lam = zs[2 * d:2 * d + 3]  # views of the scratch: nothing allocated per sample
-            _blocked_ratios(phi, zs[d:2 * d], zs[:d], bins.shape[0], lo, hi, mu, sd, theta_m, hidden_m,
-                            theta_s, hidden_s, target, accel - b, e - b, sigma, lam)
+            if np.isfinite(speed) and speed >= gcfg[B_VMIN]:
+                _blocked_ratios(phi, zs[d:2 * d], zs[:d], bins.shape[0], lo, hi, mu, sd, theta_m, hidden_m,
+                                theta_s, hidden_s, target, accel - b, e - b, sigma, lam)
+            else:  # no evidence there (blocked_update): the three predictions are not needed
+                lam[0] = 0.0
+                lam[1] = 0.0
+                lam[2] = 0.0
             g, g_alarm = blocked_update(gst, gcfg, lam, speed)
     p, alarm, z = page_step_z(st, cfg, e, sigma, reset, 2.0 * target[3])
     out[0] = e
