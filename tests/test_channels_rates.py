@@ -23,9 +23,13 @@ def test_i3_excerpt_trains_at_10_hz_on_throttle_speed_accel_and_detects(i3_trace
     assert not {"brake", "steer", "yaw_rate"} & set(i3_trace.columns)
     model = vids.train([i3_trace], epochs=30)
     assert model.sample_rate == pytest.approx(10.0) and model.lead == 1 and model.channels == ()
-    # no brake channel: the commands do not say what the car should do, so no command-response test
-    assert model.response is None and not np.isfinite(model.blocked_threshold)
-    assert model.training["profile"] == "robust" and model.stop_speed > 0
+    # no brake channel: the pedals do not say what the car should do; the response test runs on the torque
+    assert model.response is not None and model.response.command == "motor_torque"
+    assert not np.isfinite(model.blocked_threshold) and model.stop_speed > 0
+    with pytest.raises(vids.InputError, match="motor_torque"):
+        model.detect(i3_trace.drop(columns="motor_torque"))
+    pedals = vids.train([i3_trace.drop(columns="motor_torque")], epochs=30)
+    assert pedals.response is None  # neither the brake nor the torque: no command-response test
     path = tmp_path / "i3.vids"
     model.save(path)
     back = vids.load_model(path)

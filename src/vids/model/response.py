@@ -187,6 +187,9 @@ class ResponseModel:
     theta_scale: np.ndarray
     hidden_scale: int
     target: np.ndarray
+    #: what drives the car in the model's command history: ``"pedals"`` (throttle and brake) or
+    #: ``"motor_torque"`` (the drivetrain's logged torque, for logs without a brake pedal)
+    command: str = "pedals"
 
     @property
     def n_in(self) -> int:

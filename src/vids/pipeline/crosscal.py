@@ -89,7 +89,8 @@ def held_out_statistics(sub, tests, dt: float):
                 if runner is not None:
                     runner = ResponseRunner(sub.response, sub.response_config, np.inf, dt, "brake" not in sub.channels,
                                             blocked=np.inf if np.isfinite(sub.blocked_threshold) else None)
-                    res = runner.run(response_samples(piece), _resets(piece, dt, sub.max_gap))
+                    res = runner.run(response_samples(piece, command=sub.response.command),
+                                     _resets(piece, dt, sub.max_gap))
                     s["response"].append(res[warm:, 3])
                     if np.isfinite(sub.blocked_threshold):
                         s["blocked"].append(res[warm:, 5])

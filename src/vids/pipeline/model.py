@@ -247,6 +247,11 @@ class Model:
                                  f"use a trace with the model's channels ({', '.join(self.channels) or 'none'} "
                                  "besides t, throttle, speed, accel) or train a model without it",
                                  file=source, column=c)
+        if self.response is not None and self.response.command != "pedals" and self.response.command not in trace.columns:
+            c = self.response.command
+            raise InputError(f"the model's command-response test runs on {c!r} (its training logs had no brake "
+                             "pedal) but the trace has no such column; use a trace with it or train a model "
+                             "without it", file=source, column=c)
         for c in ABSENT_OK:
             if c in trace.columns and c not in self.channels:
                 raise InputError(f"the trace has {c!r} but the model was trained without it; drop the column "

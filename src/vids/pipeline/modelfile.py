@@ -171,7 +171,7 @@ def _response_header(model: Model, lateral: bool = False):
     return {"config": asdict(model.response_config),
             "threshold": model.lateral_threshold if lateral else model.response_threshold,
             "bins": r.bins.tolist(), "n_gears": r.n_gears, "hidden_mean": r.hidden_mean,
-            "hidden_scale": r.hidden_scale, "target": r.target.tolist(),
+            "hidden_scale": r.hidden_scale, "target": r.target.tolist(), "command": r.command,
             **{k: getattr(r, k).tolist() for k in _RESPONSE_VECTORS}}
 
 
@@ -257,8 +257,11 @@ def _response(src, header, arrays, dt, key="response"):
     if not _is_number(h) or h < 0:
         _fail(src, f"response threshold must be a finite number >= 0, got {h!r}")
     shapes = {f"{key}_theta_mean": (net_size(d, hm),), f"{key}_theta_scale": (net_size(d, hs),)}
+    command = rh.get("command", "pedals")  # files before the torque-driven model: pedals
+    if command not in ("pedals", "motor_torque") or (key == "lateral" and command != "pedals"):
+        _fail(src, f"response command must be 'pedals' or 'motor_torque', got {command!r}")
     model = ResponseModel(bins, n_gears, vec["low"], vec["high"], vec["mean"], vec["scale"],
-                          arrays.get(f"{key}_theta_mean"), hm, arrays.get(f"{key}_theta_scale"), hs, target)
+                          arrays.get(f"{key}_theta_mean"), hm, arrays.get(f"{key}_theta_scale"), hs, target, command)
     return model, config, float(h), shapes
 
 

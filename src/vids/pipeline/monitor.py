@@ -117,6 +117,7 @@ class Monitor:
         self._fill = tuple(_NAN if c in model.channels else 0.0 for c in ("brake", "steer", "yaw_rate"))
         self._has_yaw = "yaw_rate" in model.channels
         self._response = model.response_runner(method)
+        self._torque_command = self._response is not None and self._response.model.command != "pedals"
         self._lateral = model.response_runner(method, lateral=True)
         from vids.detect.isolate import STATE_SIZE as _ISO
 
@@ -224,8 +225,13 @@ class Monitor:
         e_response = z_response = _NAN
         if self._response is not None:
             gear = g("gear", _NAN)
-            res = self._response.step(values[0], values[1], values[2], o[K.O_X], values[5],
-                                      _NAN if gear is None else float(gear), restart, abstain)
+            a, b = values[0], values[1]
+            if self._torque_command:  # the response model runs on the drivetrain's torque (no brake log)
+                tq = g("motor_torque", _NAN)
+                a, b = (_NAN if tq is None else float(tq)), 0.0
+            res = self._response.step(a, b, values[2], o[K.O_X], values[5],
+                                      _NAN if gear is None else float(gear), restart,
+                                      stopped if self._torque_command else abstain)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             e_response, z_response = float(res[0]), float(res[2])

@@ -37,8 +37,9 @@ A profile is a named set of training keywords; keywords given to
     short window cannot tell from a gear shift at 1 false alarm per hour;
   * the command-response test (:mod:`vids.pipeline.response`): acceleration predicted from
     the commands of the last second, the speed and the gear when logged, never from the
-    measured acceleration; a Page CUSUM on its normalised residual (only when the logs have a brake
-    channel: without it, an unlogged brake and another pedal map look like attacks);
+    measured acceleration; a Page CUSUM on its normalised residual (without a brake channel, an
+    unlogged brake and another pedal map look like attacks: the model then runs on the logged motor
+    torque, what drives the car, and is off when there is none);
   * the blocked-command test (:mod:`vids.detect.blocked`): the same model with the commands zeroed;
     a likelihood ratio says when the car moves as if it got no commands;
   * the kinematic test (:mod:`vids.detect.isolate`): speed and accelerometer must agree;

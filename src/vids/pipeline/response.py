@@ -66,19 +66,39 @@ class ResponseConfig:
         return None
 
 
-def response_samples(trace: pd.DataFrame, target: str = "accel") -> np.ndarray:
+#: the command history of a response model for logs without a brake pedal: the drivetrain's torque.
+#: Without the brake the pedals do not say what the car should do (an unlogged brake reads as less
+#: acceleration than commanded, another pedal map or a cruise control as more); the torque the motor
+#: delivers does, up to the friction brake, which the one-sided test leaves aside (docs/results.md,
+#: "Round 4").  A blocked pedal is then not seen by this test: the torque follows what the motor got.
+TORQUE_COMMAND = "motor_torque"
+
+
+def torque_command(traces) -> bool:
+    """Whether these attack-free ``traces`` can drive a response model by the motor torque: every trace
+    logs it, finite in at least 99 % of its samples (a missing sample repeats the last command)."""
+    return bool(traces) and all(TORQUE_COMMAND in tr.columns
+                                and np.isfinite(tr[TORQUE_COMMAND].to_numpy(dtype=float)).mean() >= 0.99
+                                for tr in traces)
+
+
+def response_samples(trace: pd.DataFrame, target: str = "accel", command: str = "pedals") -> np.ndarray:
     """``(n, 6)`` rows ``command A, command B, steer, speed, target, gear`` (gear NaN when absent).
 
-    ``target="accel"`` (the longitudinal response): A, B = throttle, brake.  ``target="yaw_rate"`` (the
-    lateral response, the same model and test on the yaw rate): A, B = steer, steer x speed, no gear."""
+    ``target="accel"`` (the longitudinal response): A, B = throttle, brake, or with
+    ``command="motor_torque"`` the motor torque and 0 (:data:`TORQUE_COMMAND`).  ``target="yaw_rate"``
+    (the lateral response, the same model and test on the yaw rate): A, B = steer, steer x speed, no gear."""
     n = len(trace)
     steer, speed = trace["steer"].to_numpy(dtype=float), trace["speed"].to_numpy(dtype=float)
     if target == "yaw_rate":
         cols = [steer, steer * speed, steer, speed, trace["yaw_rate"].to_numpy(dtype=float), np.full(n, np.nan)]
     else:
         gear = trace["gear"].to_numpy(dtype=float) if "gear" in trace.columns else np.full(n, np.nan)
-        cols = [trace["throttle"].to_numpy(dtype=float), trace["brake"].to_numpy(dtype=float), steer, speed,
-                trace["accel"].to_numpy(dtype=float), gear]
+        if command == TORQUE_COMMAND:
+            a, b = trace[TORQUE_COMMAND].to_numpy(dtype=float), np.zeros(n)
+        else:
+            a, b = trace["throttle"].to_numpy(dtype=float), trace["brake"].to_numpy(dtype=float)
+        cols = [a, b, steer, speed, trace["accel"].to_numpy(dtype=float), gear]
     return np.ascontiguousarray(np.column_stack(cols))
 
 
@@ -89,9 +109,9 @@ def _resets(trace: pd.DataFrame, dt: float, max_gap: float) -> np.ndarray:
     return r
 
 
-def _rows(trace: pd.DataFrame, dt: float, model_bins, n_gears, max_gap, target="accel"):
+def _rows(trace: pd.DataFrame, dt: float, model_bins, n_gears, max_gap, target="accel", command="pedals"):
     """Features, targets and the usable rows of one attack-free trace."""
-    samples = response_samples(trace, target)
+    samples = response_samples(trace, target, command)
     phi, ok = trace_features(model_bins, n_gears, samples[:, [0, 1, 2, 3, 5]], _resets(trace, dt, max_gap))
     use = ok & usable_rows(trace) & np.isfinite(samples[:, 4])
     seg = segments(trace, dt)
@@ -103,15 +123,16 @@ def _rows(trace: pd.DataFrame, dt: float, model_bins, n_gears, max_gap, target="
 
 
 def fit_response(traces: list[pd.DataFrame], dt: float, max_gap: float, config: ResponseConfig,
-                 rng: np.random.Generator, use_gear: bool, target: str = "accel") -> ResponseModel:
-    """Fit the mean and scale networks on attack-free ``traces`` (module docstring); ``target`` as in
-    :func:`response_samples`."""
+                 rng: np.random.Generator, use_gear: bool, target: str = "accel",
+                 command: str = "pedals") -> ResponseModel:
+    """Fit the mean and scale networks on attack-free ``traces`` (module docstring); ``target`` and
+    ``command`` as in :func:`response_samples`."""
     bins = bin_samples(dt)
     n_gears = 0
     if use_gear:
         top = max(np.nanmax(tr["gear"].to_numpy(dtype=float)) for tr in traces)
         n_gears = int(min(max(top, 0) + 2, MAX_GEARS))  # 0 .. top, and one slot beyond
-    parts = [_rows(tr, dt, bins, n_gears, max_gap, target) for tr in traces]
+    parts = [_rows(tr, dt, bins, n_gears, max_gap, target, command) for tr in traces]
     tr_x, tr_y, va_x, va_y = [], [], [], []
     for phi, a, use in parts:
         idx = np.flatnonzero(use)
@@ -141,7 +162,7 @@ def fit_response(traces: list[pd.DataFrame], dt: float, max_gap: float, config: 
     # half the typical scale (a robust standard deviation of the residuals)
     floor = 0.5 * float(np.median(np.abs(e))) / 0.6745
     return ResponseModel(bins, n_gears, lo, hi, mu, sd, mean_fit.theta, mean_fit.hidden, scale_fit.theta,
-                         scale_fit.hidden, np.array([ym, ys, c, floor, y_lo, y_hi]))
+                         scale_fit.hidden, np.array([ym, ys, c, floor, y_lo, y_hi]), command)
 
 
 class ResponseRunner:
@@ -200,7 +221,7 @@ def _statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float,
                 continue
             piece = tr.iloc[rows]
             runner = ResponseRunner(model, config, np.inf, dt, one_sided, blocked=np.inf if column == 5 else None)
-            res = runner.run(response_samples(piece, target), _resets(piece, dt, max_gap))
+            res = runner.run(response_samples(piece, target, model.command), _resets(piece, dt, max_gap))
             out.append(res[warm:, column])
     return out
 
@@ -230,7 +251,8 @@ def calibrate_response(model: ResponseModel, config: ResponseConfig, traces, dt:
         quick = replace(config, max_epochs=min(config.max_epochs, 150))
         for fit_on, test_on in ((0, 1), (1, 0)):
             try:
-                fold = fit_response([p[fit_on] for p in halves], dt, max_gap, quick, rng, use_gear, signal)
+                fold = fit_response([p[fit_on] for p in halves], dt, max_gap, quick, rng, use_gear, signal,
+                                    model.command)
             except ValueError:
                 held = []
                 break

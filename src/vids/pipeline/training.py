@@ -54,7 +54,8 @@ from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
 from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
-from vids.pipeline.response import ResponseConfig, calibrate_blocked, calibrate_response, fit_response
+from vids.pipeline.response import (TORQUE_COMMAND, ResponseConfig, calibrate_blocked, calibrate_response,
+                                    fit_response, torque_command)
 
 MIN_TRAIN_PAIRS = 200
 #: headroom of the lateral response test over its own calibration
@@ -338,24 +339,27 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     resp_cfg = groups["response"]
     rng = np.random.default_rng([int(seed), 7])
     clean = [tr for _, tr in loaded]
-    # without a brake channel the commands do not say what the car should do: an unlogged brake reads as
+    # without a brake channel the pedals do not say what the car should do: an unlogged brake reads as
     # less acceleration than commanded and another pedal map (a drive mode) as more; trained on the i3's
-    # trips A07-A12, the response test raised 167 false alarms per hour on A01-A06 (docs/results.md)
-    if resp_cfg.enabled and "brake" not in channels:
-        say("command-response test: off (the training logs have no brake channel)")
+    # trips A07-A12, the pedal-driven test raised 167 false alarms per hour on A01-A06 (docs/results.md).
+    # With the motor torque logged, the model runs on what drives the car instead; without it, no test.
+    command = TORQUE_COMMAND if "brake" not in channels and torque_command(clean) else "pedals"
+    if resp_cfg.enabled and "brake" not in channels and command == "pedals":
+        say("command-response test: off (the training logs have neither a brake channel nor the motor torque)")
     elif resp_cfg.enabled:
         use_gear = all("gear" in tr.columns and np.isfinite(tr["gear"].to_numpy(dtype=float)).all() for _, tr in loaded)
         try:
-            resp = fit_response(clean, dt, max_gap, resp_cfg, rng, use_gear)
+            resp = fit_response(clean, dt, max_gap, resp_cfg, rng, use_gear, command=command)
         except ValueError as exc:
             raise InputError(f"cannot fit the command-response model: {exc}; give longer or more traces") from None
         h, record = calibrate_response(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour, rng,
-                                       use_gear)
+                                       use_gear, one_sided="brake" not in channels)
         calibration["ukf-mlp/response"] = record
         model = replace(model, response=resp, response_config=resp_cfg, response_threshold=h,
                         channels=model.channels + (("gear",) if use_gear else ()))
-        say(f"command-response test: {resp.n_in} inputs{' (with gear)' if use_gear else ''}, threshold h {h:.4g}")
-        if settings.get("blocked"):
+        say(f"command-response test: {resp.n_in} inputs{' (with gear)' if use_gear else ''}"
+            f"{' (on the motor torque)' if command != 'pedals' else ''}, threshold h {h:.4g}")
+        if settings.get("blocked") and "brake" in channels:
             hb, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
                                         BLOCKED_HEADROOM)
             calibration["ukf-mlp/blocked"] = rec

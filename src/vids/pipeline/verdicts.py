@@ -49,7 +49,9 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         table.insert(at, "page", stat)
         table.insert(at + 1, "page_alarm", hit.astype(np.int8))
         table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
-    res = response_test(model, table, trace, out, method, "response", abstain)
+    # a model driven by the motor torque sees the cruise control's torque: it pauses at stops only
+    torque_driven = model.response is not None and model.response.command != "pedals"
+    res = response_test(model, table, trace, out, method, "response", stop if torque_driven else abstain)
     e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     lateral = response_test(model, table, trace, out, method, "lateral")
     step = step_alarms(model, trace, out, method)
@@ -85,7 +87,7 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
         return None
     from vids.pipeline.response import response_samples
 
-    samples = response_samples(trace, "yaw_rate" if lateral else "accel")
+    samples = response_samples(trace, "yaw_rate" if lateral else "accel", runner.model.command)
     samples[:, 3] = out[:, K.O_X]
     resets = out[:, K.O_RESET] != 0.0
     res = runner.run(samples, resets, pause)
