@@ -77,3 +77,21 @@ def test_cross_fitting_folds_hold_every_kind_of_driving():
     (a, b), _ = folds(many, 0.05)
     assert [n for n, _ in a] == ["d0", "d2", "d4"]
     assert folds([("short", simulate("urban", duration=100, seed=1))], 0.05) == []
+
+
+def test_a_torque_driven_model_runs_in_the_fleet_as_in_detect(i3_trace, tmp_path):
+    from vids.fleet import detect_dataset
+
+    model = vids.train([i3_trace], epochs=30)
+    assert model.response.command == "motor_torque"
+    model.save(tmp_path / "i3.vids")
+    d = tmp_path / "logs"
+    d.mkdir()
+    vids.write_trace(i3_trace, d / "car1.csv")
+    vids.write_trace(i3_trace.drop(columns="motor_torque"), d / "car2.csv")  # lacks what the model runs on
+    summary = detect_dataset(tmp_path / "i3.vids", [d], tmp_path / "out").set_index("vehicle")
+    assert summary.loc["car1", "error"] == "" and "motor_torque" in summary.loc["car2", "error"]
+    import pandas as pd
+
+    got = pd.read_parquet(tmp_path / "out")
+    assert len(got) == len(i3_trace) and (got["alarm"].to_numpy() == model.detect(i3_trace)["alarm"].to_numpy()).all()
