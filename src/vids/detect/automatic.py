@@ -22,8 +22,8 @@ command-response test; the tests that compare the readings with each other (kine
 step, stuck) go on.  The state latches: a cruise control also regenerates with the pedal
 released (less than a released pedal would), which the torque alone does not tell from
 the driver coasting, so only the accelerator ends it (without the latch the state
-flickered through every cruise, and each return to the tests raised a new alarm; measured
-on the i3 drives, docs/results.md).  An attack that mimics the cruise control (driving torque with the pedal
+flickers through a cruise, and each return to the tests raises a new alarm: docs/results.md,
+"Round 4").  An attack that mimics the cruise control (driving torque with the pedal
 released) is not seen by the pedal-based tests; a blocked or zeroed pedal is (it gives
 less torque, not more).  Logs without a torque channel: never automatic.
 

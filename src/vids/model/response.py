@@ -20,9 +20,9 @@ its training mean; beyond the envelope the scale is inflated by
     \\hat\\sigma_k = c\\, e^{f_\\sigma(\\phi_k)}
 
 (:math:`[a_{min}, a_{max}]` the range of the training responses: the network extrapolates a
-full-pedal launch that the training drives held only briefly far beyond the drivetrain's limit,
-8.4 m/s^2 where the i3 does 4.1; unclipped, that residual drags the response test's offset
-tracker for the following seconds.)  ``f_mu`` and ``f_sigma`` are ReLU MLPs (:mod:`vids.model.net`); ``f_sigma`` is the
+full-pedal launch that the training drives held only briefly far beyond the drivetrain's limit;
+unclipped, that residual drags the response test's offset tracker for the following seconds:
+docs/results.md, "Round 4".)  ``f_mu`` and ``f_sigma`` are ReLU MLPs (:mod:`vids.model.net`); ``f_sigma`` is the
 heteroscedastic scale, fitted to :math:`\\log(|e| + \\epsilon)`: the model's error
 is larger in a kick-down or coming to a stop than at a cruise, and the test
 (:mod:`vids.detect.response`) weighs each residual by what is normal *for these
@@ -154,8 +154,7 @@ def predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, targ
         outside += abs(phi[i] - v) / sd[i]
         z[i] = (v - mu[i]) / sd[i]
     a = net_forward(theta_m, d, hidden_m, z) * target[1] + target[0]
-    # never more than the car was seen to do: a full-pedal launch the training drives held only briefly
-    # is extrapolated by the network far beyond the drivetrain's limit
+    # never more than the car was seen to do (a briefly seen full-pedal launch is extrapolated far beyond)
     a = min(max(a, target[4]), target[5])
     ls = net_forward(theta_s, d, hidden_s, z)
     ls = min(max(ls, -20.0), 5.0)

@@ -340,9 +340,8 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     rng = np.random.default_rng([int(seed), 7])
     clean = [tr for _, tr in loaded]
     # without a brake channel the pedals do not say what the car should do: an unlogged brake reads as
-    # less acceleration than commanded and another pedal map (a drive mode) as more; trained on the i3's
-    # trips A07-A12, the pedal-driven test raised 167 false alarms per hour on A01-A06 (docs/results.md).
-    # With the motor torque logged, the model runs on what drives the car instead; without it, no test.
+    # less acceleration than commanded and another pedal map (a drive mode) as more (docs/results.md,
+    # "Round 4"). With the motor torque logged, the model runs on what drives the car instead; else no test.
     command = TORQUE_COMMAND if "brake" not in channels and torque_command(clean) else "pedals"
     if resp_cfg.enabled and "brake" not in channels and command == "pedals":
         say("command-response test: off (the training logs have neither a brake channel nor the motor torque)")
