@@ -37,8 +37,8 @@ def test_automatic_drive_latches_through_the_cruise_controls_regeneration(robust
     assert auto[(t >= 16.1) & (t < 30.0)].all()  # latched 1 s after the evidence began, through the regeneration
     assert not auto[t < 15.0].any()
     pressed = np.flatnonzero((t >= 30.0) & (tr["throttle"].to_numpy() > PEDAL_REST))
-    if len(pressed):  # only the accelerator ends it, then the hold
-        assert not auto[t > t[pressed[0]] + 3.1].any()
+    assert len(pressed) and t[pressed[0]] < 36.0  # the driver presses again ...
+    assert not auto[t > t[pressed[0]] + 3.1].any()  # ... which ends it, after the hold
     v = model.detect(tr)
     assert (v["automatic"].to_numpy() == auto).all()
     assert (v.loc[auto, "response"] == 0.0).all()  # the command-response test abstains while it holds

@@ -17,8 +17,9 @@ the driver presses the accelerator, and held :math:`H` s after
 (:math:`T` the throttle, :math:`\tau` the motor torque, :math:`\tau_{min}` a small share
 of the training drives' driving torque, :func:`automatic_torque`).  While it holds,
 the tests on the learned model's innovations (window and Page) abstain and the Page sums
-restart, instead of accumulating evidence against a command nobody gave, and so does the
-command-response test; the tests that compare the readings with each other (kinematic,
+restart, instead of accumulating evidence against a command nobody gave, and the
+command-response test pauses when it is driven by the pedals (one driven by the logged torque
+sees what the cruise control does, :mod:`vids.pipeline.response`); the tests that compare the readings with each other (kinematic,
 step, stuck) go on.  The state latches: a cruise control also regenerates with the pedal
 released (less than a released pedal would), which the torque alone does not tell from
 the driver coasting, so only the accelerator ends it (without the latch the state

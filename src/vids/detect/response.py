@@ -75,15 +75,21 @@ def response_config(drift: float, tau: float, gate: float, threshold: float, dt:
 
 
 @njit(cache=True)
+def page_reset(st):
+    """The test's state as after a reset: no offset, no sums, no recent evidence."""
+    for i in range(STATE_SIZE):
+        st[i] = 0.0
+    st[4] = 1e9
+
+
+@njit(cache=True)
 def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     """One residual ``e`` of scale ``sigma`` (NaN: missing, nothing moves); returns ``(p, alarm, z)``.
 
     ``unit``: the model's typical scale; beyond the gate the offset moves by at most ``gate * min(sigma, unit)``
     per sample, so that a stretch of absurd readings (where the scale is inflated) cannot throw it off."""
     if reset:
-        for i in range(STATE_SIZE):
-            st[i] = 0.0
-        st[4] = 1e9
+        page_reset(st)
     if not (np.isfinite(e) and np.isfinite(sigma) and sigma > 0.0):
         return max(st[2], st[3]), False, np.nan
     z = (e - st[0]) / sigma
@@ -153,7 +159,7 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
     ok = features_step(ring, head_count, bins, n_gears, throttle, brake, steer, speed, gear, phi)
     if pause:
         if reset:
-            page_step_z(st, cfg, np.nan, np.nan, True, 1.0)
+            page_reset(st)
         out[0] = np.nan
         out[1] = np.nan
         out[2] = np.nan

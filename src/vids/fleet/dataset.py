@@ -53,8 +53,8 @@ def probe(model, method: str, threshold, adapt, attack: bool) -> pa.Schema:
     dt = model.sample_interval
     cols = {"t": np.arange(3) * dt, "throttle": np.zeros(3), "speed": np.zeros(3), "accel": np.zeros(3)}
     cols.update({c: np.zeros(3) for c in model.channels})
-    if model.response is not None and model.response.command != "pedals":  # a torque-driven response model
-        cols[model.response.command] = np.zeros(3)
+    if model.response_column is not None:  # a torque-driven response model needs its column
+        cols[model.response_column] = np.zeros(3)
     if attack:
         cols["attack"] = np.zeros(3, dtype=np.int8)
     [table] = run_prepared([prepare(model, pd.DataFrame(cols), "(probe)", method, threshold, adapt)], method)

@@ -144,7 +144,7 @@ class Model:
     #: driving torque (N m) above which a released pedal means automatic drive (:mod:`vids.detect.automatic`;
     #: inf when off or the training logs had no motor torque)
     automatic_torque: float = float("inf")
-    #: below this filter speed (m/s), with the accelerator released, the window and Page tests abstain
+    #: below this filter speed (m/s), with neither pedal pressed, the pedal-based tests abstain
     #: (:mod:`vids.detect.standstill`; 0 when off)
     stop_speed: float = 0.0
     #: the blocked-command test's threshold (inf when off; :mod:`vids.detect.blocked`, run with the response test)
@@ -247,8 +247,8 @@ class Model:
                                  f"use a trace with the model's channels ({', '.join(self.channels) or 'none'} "
                                  "besides t, throttle, speed, accel) or train a model without it",
                                  file=source, column=c)
-        if self.response is not None and self.response.command != "pedals" and self.response.command not in trace.columns:
-            c = self.response.command
+        c = self.response_column
+        if c is not None and c not in trace.columns:
             raise InputError(f"the model's command-response test runs on {c!r} (its training logs had no brake "
                              "pedal) but the trace has no such column; use a trace with it or train a model "
                              "without it", file=source, column=c)
@@ -316,6 +316,13 @@ class Model:
         from vids.detect.automatic import automatic_mask
 
         return automatic_mask(trace, self.automatic_torque, self.sample_interval)
+
+    @property
+    def response_column(self) -> str | None:
+        """The logged column the command-response model runs on instead of the pedals (``"motor_torque"``,
+        for training logs without a brake pedal; :mod:`vids.pipeline.response`), or None."""
+        r = self.response
+        return None if r is None or r.command == "pedals" else r.command
 
     def stopping(self, trace: pd.DataFrame, speed: np.ndarray, method: str = DEFAULT_METHOD):
         """The coming-to-a-stop mask (:mod:`vids.detect.standstill`) at the filter's ``speed`` for ``method``

@@ -117,7 +117,7 @@ class Monitor:
         self._fill = tuple(_NAN if c in model.channels else 0.0 for c in ("brake", "steer", "yaw_rate"))
         self._has_yaw = "yaw_rate" in model.channels
         self._response = model.response_runner(method)
-        self._torque_command = self._response is not None and self._response.model.command != "pedals"
+        self._response_column = model.response_column  # None: the pedals drive the response model
         self._lateral = model.response_runner(method, lateral=True)
         from vids.detect.isolate import STATE_SIZE as _ISO
 
@@ -128,7 +128,7 @@ class Monitor:
         self._stuck_limits = model.stuck_for(method)
         self._auto_on = method == "ukf-mlp" and math.isfinite(model.automatic_torque)
         self._auto_h = float(model.automatic_torque)
-        self._auto_hold = automatic_hold(model.sample_interval)
+        self._auto_samples = automatic_hold(model.sample_interval)
         self._auto = new_auto_state()
         self._stop_speed = float(model.stop_speed) if method == "ukf-mlp" else 0.0
         self._step = model.step_settings(method)
@@ -209,7 +209,7 @@ class Monitor:
         if self._auto_on:
             tq = g("motor_torque", _NAN)
             auto = automatic_step(self._auto, values[0], _NAN if tq is None else float(tq), self._auto_h,
-                                  *self._auto_hold)
+                                  *self._auto_samples)
         stopped = self._stop_speed > 0.0 and stopping(values[0], values[1], o[K.O_X], self._stop_speed)
         abstain = auto or stopped
         if abstain:
@@ -226,12 +226,12 @@ class Monitor:
         if self._response is not None:
             gear = g("gear", _NAN)
             a, b = values[0], values[1]
-            if self._torque_command:  # the response model runs on the drivetrain's torque (no brake log)
-                tq = g("motor_torque", _NAN)
+            if self._response_column is not None:  # the response model runs on the drivetrain's torque
+                tq = g(self._response_column, _NAN)
                 a, b = (_NAN if tq is None else float(tq)), 0.0
             res = self._response.step(a, b, values[2], o[K.O_X], values[5],
                                       _NAN if gear is None else float(gear), restart,
-                                      stopped if self._torque_command else abstain)
+                                      stopped if self._response_column is not None else abstain)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             e_response, z_response = float(res[0]), float(res[2])

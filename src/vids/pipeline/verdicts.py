@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from vids.detect.blocked import B_ON
 from vids.detect.page import page_cap, page_statistic
 from vids.pipeline import kernel as K
 from vids.pipeline.registry import DEFAULT_METHOD
@@ -50,8 +51,8 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         table.insert(at + 1, "page_alarm", hit.astype(np.int8))
         table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     # a model driven by the motor torque sees the cruise control's torque: it pauses at stops only
-    torque_driven = model.response is not None and model.response.command != "pedals"
-    res = response_test(model, table, trace, out, method, "response", stop if torque_driven else abstain)
+    res = response_test(model, table, trace, out, method, "response",
+                        stop if model.response_column is not None else abstain)
     e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     lateral = response_test(model, table, trace, out, method, "lateral")
     step = step_alarms(model, trace, out, method)
@@ -95,7 +96,7 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
     table["r_" + name] = res[:, 0]
     table[name] = res[:, 3]
     table[name + "_alarm"] = hit.astype(np.int8)
-    if not lateral and runner.gcfg[4] != 0.0:  # the blocked-command test runs with it
+    if not lateral and runner.gcfg[B_ON] != 0.0:  # the blocked-command test runs with it
         blocked = res[:, 6] != 0.0
         table["blocked"] = res[:, 5]
         table["blocked_alarm"] = blocked.astype(np.int8)
