@@ -65,7 +65,8 @@ def test_the_window_and_page_tests_abstain_at_a_stop_in_batch_and_stream(robust)
     tr.loc[stop, "accel"] = np.where(t[stop] < 30.3, 1.5, 0.0)  # the body pitches back as the car stops
     v = robust.detect(tr)
     stopping = v["stopping"].to_numpy().astype(bool)
-    assert stopping[(t >= 30.0) & (t < 40.0)].all() and not stopping[brake].any()  # the brake is in command
+    moving = brake & (tr["speed"].to_numpy() > 0.3)
+    assert stopping[(t >= 30.0) & (t < 40.0)].all() and not stopping[moving].any()  # the brake is in command
     assert (tr.loc[stopping, "throttle"] <= PEDAL_REST).all()
     assert (v.loc[stopping, "page"] == 0.0).all()
     # the window test (what the model file's t1 would flag) is silent there; what alarms is another test's
@@ -77,6 +78,38 @@ def test_the_window_and_page_tests_abstain_at_a_stop_in_batch_and_stream(robust)
     assert "stopping" not in off and (np.abs(off["s1"].to_numpy()[stopping]) > 0).any()
     mon = robust.monitor()
     assert [mon.step(r).alarm for r in tr.to_dict("records")] == v["alarm"].astype(bool).tolist()
+
+
+def test_standing_with_the_brake_held_pauses_the_tests_and_a_creeping_car_resumes_them(robust):
+    """Standing on a 3 % slope, the accelerometer reads g sin(theta), which no command explains."""
+    tr = drive(60.0, seed=38)
+    t = tr["t"].to_numpy()
+    brake = (t >= 25.0) & (t < 30.0)
+    stand = (t >= 30.0) & (t < 40.0)
+    creep = t >= 40.0  # the brake still logged as pressed, but blocked: the car creeps away
+    v0 = float(tr.loc[np.flatnonzero(brake)[0], "speed"])
+    tr.loc[brake | stand | creep, ["throttle", "steer", "yaw_rate"]] = 0.0  # straight ahead
+    tr.loc[brake | stand | creep, "brake"] = 0.3
+    tr.loc[brake, "speed"] = v0 * (30.0 - t[brake]) / 5.0
+    tr.loc[brake, "accel"] = -v0 / 5.0
+    tr.loc[stand, "speed"] = 0.0
+    tr.loc[stand, "accel"] = 9.81 * 0.03
+    tr.loc[creep, "speed"] = 0.4 * (t[creep] - 40.0)
+    tr.loc[creep, "accel"] = 0.4
+    v = robust.detect(tr)
+    stopping = v["stopping"].to_numpy().astype(bool)
+    standing = stand & (t >= 30.5)  # the filter has settled at 0
+    assert stopping[standing].all()
+    assert (v.loc[standing, "response"] == 0.0).all() and v.loc[standing, "response_alarm"].sum() == 0
+    assert v.loc[standing, "alarm"].sum() == 0
+    moving = (tr["speed"].to_numpy() > 0.3) & ~creep
+    assert not stopping[moving].any()
+    rolling = creep & (t > 41.0)  # moving against the logged brake: every test is back
+    assert not stopping[rolling].any() and np.isfinite(v.loc[rolling, "r_response"]).all()
+    mon = robust.monitor()
+    stream = [mon.step(r) for r in tr.to_dict("records")]
+    assert [s.alarm for s in stream] == v["alarm"].astype(bool).tolist()
+    assert [s.response for s in stream] == v["response"].tolist()
 
 
 @settings(max_examples=60, deadline=None)

@@ -15,7 +15,10 @@ SWITCHES = {
     "stuck": "the stuck-reading test: a reading that repeats exactly while the car moves",
     "lateral": "the lateral response test on the yaw rate from the steering",
     "cross_calibrate": "cross-fitted thresholds",
+    "response_gear": "the gear as an input of the command-response model, when the logs have it",
 }
+#: the switches the robust profile leaves off
+OFF_IN_ROBUST = ("response_gear",)
 
 
 def register(subparsers, name: str) -> None:
@@ -52,7 +55,7 @@ def register(subparsers, name: str) -> None:
     p.add_argument("--page-drift", type=float, default=None, metavar="NU",
                    help="drift of the Page CUSUM on the acceleration innovation, 0 = off (robust 0.2)")
     for name, what in SWITCHES.items():
-        p.add_argument("--" + name.replace("_", "-"), choices=["on", "off"], default=None, help=what + " (robust: on)")
+        p.add_argument("--" + name.replace("_", "-"), choices=["on", "off"], default=None, help=what + (" (robust: off)" if name in OFF_IN_ROBUST else " (robust: on)"))
     p.set_defaults(func=run)
 
 

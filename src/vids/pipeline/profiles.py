@@ -36,8 +36,9 @@ A profile is a named set of training keywords; keywords given to
     blocked pedal keeps the residual on one side for the whole pulse, which the
     short window cannot tell from a gear shift at 1 false alarm per hour;
   * the command-response test (:mod:`vids.pipeline.response`): acceleration predicted from
-    the commands of the last second, the speed and the gear when logged, never from the
-    measured acceleration; a Page CUSUM on its normalised residual (without a brake channel, an
+    the commands of the last second and the speed, never from the measured acceleration (the gear
+    only with ``response_gear=True``: as an input it made the model confident in gear-and-command
+    combinations the training drives never had); a Page CUSUM on its normalised residual (without a brake channel, an
     unlogged brake and another pedal map look like attacks: the model then runs on the logged motor
     torque, what drives the car, and is off when there is none);
   * the blocked-command test (:mod:`vids.detect.blocked`): the same model with the commands zeroed;
@@ -46,8 +47,8 @@ A profile is a named set of training keywords; keywords given to
   * the step test (:mod:`vids.detect.step`): the kinematic check over 0.3 s, for a reading that jumps;
   * automatic drive (:mod:`vids.detect.automatic`): with a motor-torque channel, a released pedal
     with driving torque (cruise control) pauses the pedal-based tests until the accelerator is pressed;
-  * coming to a stop (:mod:`vids.detect.standstill`): with neither pedal pressed below 1 m/s, the
-    pedal-based tests abstain;
+  * coming to a stop (:mod:`vids.detect.standstill`): with neither pedal pressed below 1 m/s, or
+    standing (below 0.15 m/s) with the accelerator released, the pedal-based tests abstain;
   * the stuck-reading test (:mod:`vids.detect.stuck`): a reading that repeats one value exactly
     for longer than attack-free driving ever did, while the car moves;
   * thresholds cross-fitted on held-out folds (:mod:`vids.pipeline.crosscal`);

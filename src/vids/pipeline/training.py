@@ -89,7 +89,7 @@ _KEYS = {
     "response_epochs": ("response", "max_epochs"), "response_cross_fit": ("response", "cross_fit"),
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
     "stuck": ("kinematic", None), "step": ("kinematic", None), "automatic": ("kinematic", None),
-    "standstill": ("kinematic", None),
+    "standstill": ("kinematic", None), "response_gear": ("kinematic", None),
     "blocked": ("kinematic", None),
 }
 
@@ -346,7 +346,11 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     if resp_cfg.enabled and "brake" not in channels and command == "pedals":
         say("command-response test: off (the training logs have neither a brake channel nor the motor torque)")
     elif resp_cfg.enabled:
-        use_gear = all("gear" in tr.columns and np.isfinite(tr["gear"].to_numpy(dtype=float)).all() for _, tr in loaded)
+        # the gear as a one-hot input only when asked for: a drive that combines a gear with a command the
+        # training drives never did (coasting in first gear) is then extrapolated with a confident scale,
+        # and each such stretch is a false alarm (docs/results.md, "Round 5")
+        use_gear = bool(settings.get("response_gear")) and all(
+            "gear" in tr.columns and np.isfinite(tr["gear"].to_numpy(dtype=float)).all() for _, tr in loaded)
         try:
             resp = fit_response(clean, dt, max_gap, resp_cfg, rng, use_gear, command=command)
         except ValueError as exc:
