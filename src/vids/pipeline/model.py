@@ -147,6 +147,9 @@ class Model:
     #: below this filter speed (m/s), with neither pedal pressed, the pedal-based tests abstain
     #: (:mod:`vids.detect.standstill`; 0 when off)
     stop_speed: float = 0.0
+    #: without a brake channel, a released pedal explains a car that slows more than predicted: the window and
+    #: Page tests leave the negative acceleration innovation aside (:mod:`vids.detect.unseen_brake`)
+    unseen_brake: bool = False
     #: the blocked-command test's threshold (inf when off; :mod:`vids.detect.blocked`, run with the response test)
     blocked_threshold: float = float("inf")
 
@@ -280,7 +283,7 @@ class Model:
         """
         trace = self.checked_trace(trace)
         cfg, mats = self.kernel_config(method, threshold, adapt)
-        return self.verdicts(trace, run_trace(self.new_state(), cfg, mats, trace), method)
+        return self.verdicts(trace, run_trace(self.new_state(), cfg, mats, trace), method, threshold)
 
     def checked_trace(self, trace, source: str | None = None) -> pd.DataFrame:
         """``trace`` (a DataFrame or a path) read, validated and checked against the model (:meth:`prepare`)."""
@@ -293,13 +296,15 @@ class Model:
             trace = validate_trace(trace, source=source)
         return self.prepare(trace, source)
 
-    def verdicts(self, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD) -> pd.DataFrame:
+    def verdicts(self, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD,
+                 threshold: float | None = None) -> pd.DataFrame:
         """The verdict table of the kernel outputs ``out`` over a checked ``trace``: the tests that run on
         what the estimator emitted and the suspect column (:func:`vids.pipeline.verdicts.verdicts`).
-        :meth:`detect` and the fleet (:mod:`vids.fleet`) both end here."""
+        :meth:`detect` and the fleet (:mod:`vids.fleet`) both end here; ``threshold``: the kernel's ``t1``
+        when it was not the model's."""
         from vids.pipeline.verdicts import verdicts
 
-        return verdicts(self, trace, out, method)
+        return verdicts(self, trace, out, method, threshold)
 
     def isolation(self, method: str = DEFAULT_METHOD) -> tuple[int, float]:
         """The kinematic check's window (samples) and limit (m/s^2) of :mod:`vids.detect.isolate`."""
@@ -333,6 +338,11 @@ class Model:
 
         return stopping_mask(trace["throttle"].to_numpy(dtype=np.float64), trace["brake"].to_numpy(dtype=np.float64),
                              speed, self.stop_speed)
+
+    def unseen_brake_for(self, method: str = DEFAULT_METHOD) -> bool:
+        """Whether the unseen-brake rule (:mod:`vids.detect.unseen_brake`) applies for ``method``: on, the
+        learned estimator, and a model trained without a brake channel."""
+        return bool(self.unseen_brake) and method == "ukf-mlp" and "brake" not in self.channels
 
     def step_settings(self, method: str = DEFAULT_METHOD):
         """``(window, limit, threshold, hold)`` of the step test for ``method`` (learned estimator only), or None."""

@@ -157,6 +157,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "blocked_threshold": model.blocked_threshold if np.isfinite(model.blocked_threshold) else None,
         "automatic_torque": model.automatic_torque if np.isfinite(model.automatic_torque) else None,
         "stop_speed": model.stop_speed if model.stop_speed > 0 else None,
+        "unseen_brake": bool(model.unseen_brake),
         "step_threshold": model.step_threshold if np.isfinite(model.step_threshold) else None,
         "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},
@@ -183,6 +184,14 @@ def _positive_or_off(src, header, key: str) -> float:
     if not _is_number(h) or h <= 0:
         _fail(src, f"{key} must be a positive number or null, got {h!r}")
     return float(h)
+
+
+def _flag(src, header, key: str) -> bool:
+    """A switch that may be absent (files before it): off."""
+    v = header.get(key, False)
+    if not isinstance(v, bool):
+        _fail(src, f"{key} must be true or false, got {v!r}")
+    return v
 
 
 def _off_zero(value: float) -> float:
@@ -409,7 +418,9 @@ def _build(src, header, arrays) -> Model:
         _fail(src, f"mlp hidden size must be a positive integer, got {hidden!r}")
     dt = _number(src, header, "sample_interval", positive=True)
     response, response_config, response_h, response_shapes = _response(src, header, arrays, dt)
-    lateral, _, lateral_h, lateral_shapes = _response(src, header, arrays, dt, "lateral")
+    lateral, lateral_config, lateral_h, lateral_shapes = _response(src, header, arrays, dt, "lateral")
+    if response_config is None:  # a log without the brake and the motor torque: the lateral test alone
+        response_config = lateral_config
     expected = {"mlp_theta": (n_params(hidden),), **response_shapes, **lateral_shapes}
     if header["format_version"] >= 3:
         expected["channel_mask"] = (len(_CHANNELS),)
@@ -539,4 +550,5 @@ def _build(src, header, arrays) -> Model:
                  step_threshold=_positive_or_off(src, header, "step_threshold"),
                  automatic_torque=_positive_or_off(src, header, "automatic_torque"),
                  stop_speed=_off_zero(_positive_or_off(src, header, "stop_speed")),
+                 unseen_brake=_flag(src, header, "unseen_brake"),
                  blocked_threshold=_positive_or_off(src, header, "blocked_threshold"))

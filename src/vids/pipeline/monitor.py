@@ -25,10 +25,12 @@ from vids.errors import InputError
 from vids.estimate.gating import gated_names
 from vids.detect.isolate import KINEMATIC as _KINEMATIC
 from vids.detect.isolate import suspect_names, suspect_step, with_lateral
-from vids.detect.automatic import automatic_step
+from vids.detect.automatic import PEDAL_REST, automatic_step
 from vids.detect.automatic import new_state as new_auto_state
 from vids.detect.automatic import hold_samples as automatic_hold
 from vids.detect.standstill import stopping
+from vids.detect.unseen_brake import new_state as new_unseen_state
+from vids.detect.unseen_brake import page_accel_step, unseen_step
 from vids.detect.page import page_cap, page_step
 from vids.detect.step import STATE_SIZE as _STEP_STATE
 from vids.detect.step import step_step
@@ -131,6 +133,9 @@ class Monitor:
         self._auto_samples = automatic_hold(model.sample_interval)
         self._auto = new_auto_state()
         self._stop_speed = float(model.stop_speed) if method == "ukf-mlp" else 0.0
+        self._unseen = model.unseen_brake_for(method)
+        self._unseen_ring, self._unseen_state = new_unseen_state(model.detector.window)
+        self._w_accel = float(model.detector.w1[2])
         self._step = model.step_settings(method)
         if self._step is not None:
             self._step_ring = np.zeros((self._step[0] + 1, 2))
@@ -175,6 +180,8 @@ class Monitor:
         self._iso_state[:] = 0.0
         self._stuck[:] = np.nan
         self._auto[:] = new_auto_state()
+        self._unseen_ring[:] = 0.0
+        self._unseen_state[:] = 0.0
         if self._step is not None:
             self._step_ring[:] = 0.0
             self._step_state[:] = 0.0
@@ -205,6 +212,14 @@ class Monitor:
         o = self._out.tolist()
         alarm = o[K.O_ALARM] != 0.0
         restart = o[K.O_RESET] != 0.0
+        s1, r_page = o[K.O_S1], o[K.O_R + 2]
+        if self._unseen:  # no brake channel: braking explains a car slower than predicted (as in batch)
+            share = unseen_step(self._unseen_ring, self._unseen_state, o[K.O_R + 2], values[0] <= PEDAL_REST,
+                                restart, any(math.isfinite(o[K.O_R + i]) for i in range(3)))
+            s1 = o[K.O_S1] - self._w_accel * share
+            if share != 0.0:
+                alarm = bool(abs(s1) > self._cfg[K.C_T1] and o[K.O_S2] > self._cfg[K.C_T2])
+            r_page = page_accel_step(o[K.O_R + 2], values[0])
         auto = False
         if self._auto_on:
             tq = g("motor_torque", _NAN)
@@ -216,7 +231,7 @@ class Monitor:
             alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
         page = 0.0
         if self._page_on:
-            page = page_step(self._page, o[K.O_R], o[K.O_R + 1], o[K.O_R + 2], *self._page_args,
+            page = page_step(self._page, o[K.O_R], o[K.O_R + 1], r_page, *self._page_args,
                              restart or abstain, self._page_cap)
             if abstain:
                 page = 0.0  # abstains (as in batch): no statistic, no alarm
@@ -261,7 +276,7 @@ class Monitor:
         if code & _KINEMATIC:
             alarm = True
             code &= ~_KINEMATIC
-        return Verdict(t, alarm, o[K.O_S1], o[K.O_S2],
+        return Verdict(t, alarm, s1, o[K.O_S2],
                        Residual(o[K.O_R], o[K.O_R + 1] if self._has_yaw else _NAN, o[K.O_R + 2]), o[K.O_NIS],
                        o[K.O_MISSING] != 0.0, o[K.O_RESET] != 0.0, int(o[K.O_BRIDGED]), o[K.O_LR],
                        _GATED[int(o[K.O_GATED])], page, response, _SUSPECT[code])

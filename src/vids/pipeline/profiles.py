@@ -49,6 +49,9 @@ A profile is a named set of training keywords; keywords given to
     with driving torque (cruise control) pauses the pedal-based tests until the accelerator is pressed;
   * coming to a stop (:mod:`vids.detect.standstill`): with neither pedal pressed below 1 m/s, or
     standing (below 0.15 m/s) with the accelerator released, the pedal-based tests abstain;
+  * the unseen brake (:mod:`vids.detect.unseen_brake`): without a brake channel, a released pedal's
+    deceleration beyond the prediction (a negative acceleration innovation) is left out of the window
+    and Page tests: the driver may be braking;
   * the stuck-reading test (:mod:`vids.detect.stuck`): a reading that repeats one value exactly
     for longer than attack-free driving ever did, while the car moves;
   * thresholds cross-fitted on held-out folds (:mod:`vids.pipeline.crosscal`);
@@ -104,7 +107,7 @@ PROFILES: dict[str, Profile] = {
                           "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
                           "kinematic": True, "lateral": True, "stuck": True, "step": True, "automatic": True, "blocked": True,
-                          "standstill": True,
+                          "standstill": True, "unseen_brake": True,
                       }),
 }
 

@@ -38,6 +38,11 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
         from vids.detect.standstill import STOP_SPEED
 
         model = replace(model, stop_speed=STOP_SPEED)
+    if settings.get("unseen_brake"):
+        model = replace(model, unseen_brake=True)
+        if "brake" not in model.channels:
+            say("unseen brake: no brake channel, so a released pedal's deceleration beyond the prediction "
+                "is left out of the window and Page tests")
     if settings.get("step"):
         model = _with_kinematic_test(model, loaded, dt, det_cfg, headroom, calibration, step=True)
         say(f"step test: threshold {model.step_threshold:.4g} m/s^2")

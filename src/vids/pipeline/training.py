@@ -90,6 +90,7 @@ _KEYS = {
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
     "stuck": ("kinematic", None), "step": ("kinematic", None), "automatic": ("kinematic", None),
     "standstill": ("kinematic", None), "response_gear": ("kinematic", None),
+    "unseen_brake": ("kinematic", None),
     "blocked": ("kinematic", None),
 }
 
@@ -375,7 +376,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         hl, rec = calibrate_response(lat, lat_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour, rng, False,
                                      signal="yaw_rate")
         calibration["ukf-mlp/lateral"] = rec
-        model = replace(model, lateral=lat, lateral_threshold=hl)
+        model = replace(model, lateral=lat, lateral_threshold=hl, response_config=resp_cfg)
         say(f"lateral response test: threshold h {hl:.4g}")
     model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say)
     calib_n = cal.samples

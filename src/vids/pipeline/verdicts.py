@@ -2,7 +2,9 @@
 
 One step after the kernel, shared by :meth:`vids.pipeline.model.Model.detect` and the fleet
 (:mod:`vids.fleet`); :class:`vids.pipeline.monitor.Monitor` runs the same tests sample by sample
-(a test shows they agree bit for bit).  In order: automatic drive (:mod:`vids.detect.automatic`)
+(a test shows they agree bit for bit).  In order: without a brake channel, the unseen brake
+(:mod:`vids.detect.unseen_brake`) takes a released pedal's negative acceleration innovation out of the
+window and Page tests; automatic drive (:mod:`vids.detect.automatic`)
 and coming to a stop (:mod:`vids.detect.standstill`) mask the window test, restart the Page
 test and pause the command-response test; the Page CUSUM on the acceleration innovation
 (:mod:`vids.detect.page`); the command-response and lateral tests (:mod:`vids.pipeline.response`);
@@ -22,13 +24,18 @@ from vids.pipeline import kernel as K
 from vids.pipeline.registry import DEFAULT_METHOD
 
 
-def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD) -> pd.DataFrame:
+def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD,
+             threshold: float | None = None) -> pd.DataFrame:
     """The verdict table of the kernel outputs ``out`` over a checked ``trace``: the tests that run on
     what the estimator emitted (Page, command-response, lateral, kinematic) and the suspect column.
-    :meth:`detect` and the fleet (:mod:`vids.fleet`) both end here."""
+    :meth:`detect` and the fleet (:mod:`vids.fleet`) both end here; ``threshold``: the kernel's ``t1``
+    when it was not the model's."""
     from vids.detect.isolate import KINEMATIC, suspect_names
 
     table = verdict_table(trace, out, model.channels)
+    r_page = out[:, K.O_R:K.O_R + 3]
+    if model.unseen_brake_for(method):  # no brake channel: braking explains a car slower than predicted
+        table, r_page = unseen_brake(model, trace, out, table, method, threshold)
     auto = model.automatic(trace, method)
     stop = model.stopping(trace, out[:, K.O_X], method)
     restart = out[:, K.O_RESET] != 0.0
@@ -42,7 +49,7 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         restart = restart | abstain
     if model.page.enabled:  # the Page test runs on the residuals the estimator emitted
         h = model.page_threshold(method)
-        stat = page_statistic(out[:, K.O_R:K.O_R + 3], restart, model.page, page_cap(h))
+        stat = page_statistic(r_page, restart, model.page, page_cap(h))
         if abstain is not None:
             stat[abstain] = 0.0  # abstains: no statistic (the sums restart), no alarm
         hit = stat > h
@@ -75,6 +82,24 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     names = {c: suspect_names(int(c)) for c in np.unique(codes)}
     table.insert(table.columns.get_loc("bridged") + 1, "suspect", [names[c] for c in codes])
     return table
+
+def unseen_brake(model, trace, out, table, method: str, threshold: float | None):
+    """The window statistic and alarm and the Page test's residuals with the negative acceleration
+    innovation of a released pedal left out (:mod:`vids.detect.unseen_brake`): ``(table, residuals)``."""
+    from vids.detect.unseen_brake import explained, page_accel, window_alarm
+
+    throttle = trace["throttle"].to_numpy(dtype=np.float64)
+    share = explained(out[:, K.O_R:K.O_R + 3], throttle, out[:, K.O_RESET] != 0.0, model.detector.window)
+    s1 = out[:, K.O_S1] - model.detector.w1[2] * share
+    t1 = model.threshold(method) if threshold is None else float(threshold)
+    hit = np.where(share != 0.0, window_alarm(s1, out[:, K.O_S2], t1, model.detector.gamma * t1),
+                   out[:, K.O_ALARM] != 0.0)
+    table["s1"] = s1
+    table["alarm"] = hit.astype(np.int8)
+    residuals = out[:, K.O_R:K.O_R + 3].copy()
+    residuals[:, 2] = page_accel(residuals[:, 2], throttle)
+    return table, residuals
+
 
 def response_test(model, table, trace, out, method: str, name: str, pause=None):
     """Run the ``response`` or ``lateral`` test on the filter's speed (a gated, zeroed or spoofed reading
