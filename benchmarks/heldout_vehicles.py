@@ -1,0 +1,132 @@
+"""Held-out vehicles: the default detector on cars that are not in the catalogue and that nobody tuned to.
+
+``vids reproduce`` runs the catalogue (sedan, van, ev, towing), the vehicles the detector was
+developed on.  This benchmark asks what a fleet operator asks: does the default detector, trained
+on 30 min of a *new* car's normal driving, hold up on that car?  Three cars are defined here and
+only here (they are registered in this process and never enter the catalogue, so that no setting
+is tuned to them): a small petrol city car (1.15 t, 5-speed automatic, slow engine response), a
+rear-drive sports saloon (1.65 t, 500 N m, 8-speed automatic, quick shifts) and a large electric
+car (2.1 t, 220 kW, strong one-pedal regeneration), each with its own sensor noise.
+
+Per vehicle: the default detector (``vids.train`` with no options) is trained on four 450 s drives
+(urban, suburban, highway, mixed), run on four 900 s attack-free drives (1 h: false alarms per
+hour) and on two 60 s drives per preset for each attack family of ``vids reproduce``
+(:data:`vids.report.vehicles.FAMILIES`), scored as there (observable pulses or windows detected,
+median delay, per-sample F1 over the oracle's, isolation).  About 2 min per vehicle here.
+
+Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from vids.simulate.params import SensorParams, VehicleParams
+from vids.simulate.vehicles import VEHICLES, Vehicle, electric_torque_curve
+
+_CITY = VehicleParams(
+    mass=1150.0, yaw_inertia=1700.0, cg_to_front=1.00, cg_to_rear=1.45, cg_height=0.52,
+    wheel_radius=0.29, wheel_inertia=2.6, drag_area=0.62, rolling_coeff=0.011,
+    torque_rpm=(800, 1000, 1500, 2000, 2500, 3000, 3500, 4000, 5000, 5500, 6000, 6500),
+    torque_max=(70, 80, 95, 110, 118, 122, 124, 122, 115, 105, 90, 0),
+    drag_torque_base=9.0, drag_torque_per_rpm=0.007, engine_inertia=0.12,
+    stall_rpm=2600.0, creep_torque=9.0, redline_rpm=6300.0,
+    gear_ratios=(3.73, 2.05, 1.36, 1.03, 0.82), final_drive=4.06, driveline_efficiency=0.91,
+    upshift_rpm=(1900.0, 5800.0), downshift_rpm=(1000.0, 2600.0), shift_time=0.4,
+    brake_force_max=10500.0, friction=0.95, max_steer_angle=0.6, steer_rate_max=0.75,
+    throttle_lag=0.2, brake_lag=0.09, cornering_front=11.0, cornering_rear=17.0)
+_SPORT = VehicleParams(
+    mass=1650.0, yaw_inertia=2900.0, cg_to_front=1.40, cg_to_rear=1.45, cg_height=0.48,
+    wheel_radius=0.34, wheel_inertia=4.4, drag_area=0.60, rolling_coeff=0.010, driven_axle="rear",
+    torque_rpm=(800, 1000, 1500, 2000, 3000, 4000, 5000, 5500, 6000, 6500, 7000, 7500),
+    torque_max=(220, 300, 420, 500, 500, 500, 490, 470, 440, 400, 330, 0),
+    drag_torque_base=16.0, drag_torque_per_rpm=0.010, engine_inertia=0.2, redline_rpm=7000.0,
+    gear_ratios=(4.71, 3.14, 2.11, 1.67, 1.29, 1.0, 0.84, 0.67), final_drive=3.15, driveline_efficiency=0.9,
+    upshift_rpm=(1600.0, 6500.0), downshift_rpm=(900.0, 2800.0), shift_time=0.2, min_shift_interval=0.8,
+    brake_force_max=17000.0, friction=1.05, max_steer_angle=0.55, steer_rate_max=0.8,
+    throttle_lag=0.1, brake_lag=0.06, steer_lag=0.05, cornering_front=13.0, cornering_rear=19.0)
+_EV_RPM, _EV_TORQUE = electric_torque_curve(420.0, 220e3, 15000.0)
+_EV_LARGE = VehicleParams(
+    mass=2100.0, yaw_inertia=3600.0, cg_to_front=1.45, cg_to_rear=1.45, cg_height=0.5,
+    wheel_radius=0.35, wheel_inertia=4.8, drag_area=0.58, rolling_coeff=0.010,
+    torque_rpm=_EV_RPM, torque_max=_EV_TORQUE, engine_inertia=0.05, redline_rpm=15000.0,
+    gear_ratios=(9.0,), final_drive=1.0, driveline_efficiency=0.94, powertrain="electric", driven_axle="rear",
+    regen_pedal=0.15, regen_torque=110.0, regen_power=70e3, regen_fade_speed=2.0,
+    brake_force_max=19000.0, friction=1.0, throttle_lag=0.06, brake_lag=0.07,
+    cornering_front=12.0, cornering_rear=17.0)
+
+#: the held-out cars: never in :data:`vids.simulate.vehicles.VEHICLES` outside this benchmark
+HELD_OUT = {
+    "city": Vehicle(_CITY, SensorParams(speed_sigma=0.07, yaw_rate_sigma=0.006, accel_sigma=0.12,
+                                        accel_bias_sigma=0.04),
+                    "small petrol city car, 1.15 t, 5-speed automatic"),
+    "sport": Vehicle(_SPORT, SensorParams(speed_sigma=0.04, yaw_rate_sigma=0.004, accel_sigma=0.08),
+                     "rear-drive sports saloon, 1.65 t, 500 N m, 8-speed automatic"),
+    "ev-large": Vehicle(_EV_LARGE, SensorParams(speed_sigma=0.05, yaw_rate_sigma=0.005, accel_sigma=0.09),
+                        "large electric car, 2.1 t, 220 kW, strong one-pedal regeneration"),
+}
+PRESETS = ("urban", "suburban", "highway", "mixed")
+
+
+def run_vehicle(name: str, say=print) -> dict:
+    """Train on the vehicle's normal drives, score the attack-free hour and every family."""
+    from vids.attack import parse_attacks
+    from vids.pipeline import train
+    from vids.report.vehicles import FAMILIES, score
+    from vids.simulate import sensor_sigmas, simulate
+
+    sig = sensor_sigmas(VEHICLES[name].sensors)
+    t0 = time.perf_counter()
+    model = train([simulate(p, 450.0, 1000 + i, vehicle=name) for i, p in enumerate(PRESETS)], seed=0)
+    normals = [simulate(p, 900.0, 600 + i, vehicle=name) for i, p in enumerate(PRESETS)]
+    verdicts = [model.detect(t) for t in normals]
+    normal = score(normals, verdicts, sig)
+    tests = sorted({c for v in verdicts for c in v.columns if c.endswith("_alarm")})
+    by_test = {c[:-6]: sum(int((np.diff(np.r_[0, v[c].to_numpy() != 0].astype(int)) == 1).sum())
+                           for v in verdicts if c in v) for c in tests}
+    out = {"description": VEHICLES[name].description, "false_alarms": normal["false_alarms"],
+           "hours": normal["hours"], "false_alarms_per_hour": normal["false_alarms"] / normal["hours"],
+           "alarm_runs_by_test": by_test, "attacks": {}}
+    say(f"{name}: {normal['false_alarms']} false alarms in {normal['hours']:.2f} h of attack-free driving "
+        f"(alarm runs by test: {by_test})")
+    for fam, spec in FAMILIES.items():
+        attacks = parse_attacks(spec)
+        channels = set().union(*(a.channels for a in attacks))
+        traces = []
+        for s in (1, 2):
+            for p in PRESETS:
+                tr = simulate(p, 60.0, s, attack=attacks, vehicle=name)
+                tr.attrs["channels"] = channels
+                traces.append(tr)
+        r = score(traces, [model.detect(t) for t in traces], sig)
+        out["attacks"][fam] = r
+        say(f"  {fam:18s} {r['detected']}/{r['observable']}, median delay {r['median_delay_s']}, "
+            f"F1/oracle {r['f1_vs_oracle'] if r['f1_vs_oracle'] is None else round(r['f1_vs_oracle'], 2)}, "
+            f"isolation {r['isolation'] if r['isolation'] is None else round(r['isolation'], 2)}")
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicles", default=",".join(HELD_OUT), help="comma-separated, from " + ", ".join(HELD_OUT))
+    ap.add_argument("-o", "--output", default=None, help="write the results as JSON here")
+    args = ap.parse_args()
+    names = [v for v in args.vehicles.split(",") if v]
+    unknown = [v for v in names if v not in HELD_OUT]
+    if unknown:
+        raise SystemExit(f"heldout_vehicles.py: unknown vehicle(s) {', '.join(unknown)}; choose from "
+                         f"{', '.join(HELD_OUT)}")
+    VEHICLES.update({n: HELD_OUT[n] for n in names})  # this process only
+    results = {n: run_vehicle(n) for n in names}
+    if args.output:
+        with open(args.output, "w") as fh:
+            json.dump(results, fh, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    main()
