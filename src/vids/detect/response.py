@@ -9,10 +9,14 @@ bias drifting in) is tracked and removed:
     z_k = (e_k - b_{k-1}) / \\hat\\sigma_k, \\qquad
     b_k = b_{k-1} + \\alpha_k (e_k - b_{k-1}) \\text{ while } |z_k| < z_{gate}
 
-with :math:`\\alpha_k = \\max(\\Delta t / \\tau, 1 / n_k)` (a running mean for the
-first :math:`\\tau` seconds after a reset, then an EWMA of time constant
-:math:`\\tau`); a sample beyond the gate does not move the offset, so an attack is
-not learned as the new normal.  While the commands are not in control (automatic drive, a
+with :math:`\\alpha_k = \\max(\\Delta t / \\tau, 1 / n_k)\\, \\min\\big(1, (s / \\hat\\sigma_k)^2\\big)`
+(a running mean for the first :math:`\\tau` seconds after a reset, then an EWMA of time constant
+:math:`\\tau`, weighted by the sample's precision against the model's typical scale :math:`s`: the
+offset is the sensor's and the car's, learned where the model is sure of itself; a regime where it
+is unsure -- full throttle at motorway speed, blended friction and regenerative braking -- hardly
+moves it, so that its error is not carried into the next regime, where it held the sum at its cap
+for seconds: docs/results.md, "Round 5"); a sample beyond the gate does not move the offset, so an
+attack is not learned as the new normal.  While the commands are not in control (automatic drive, a
 stop: :mod:`vids.detect.automatic`, :mod:`vids.detect.standstill`) the test pauses: its state
 waits.  Then (Page 1954)
 
@@ -95,6 +99,8 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     z = (e - st[0]) / sigma
     st[1] += 1.0
     a = max(cfg[C_ALPHA], 1.0 / st[1])
+    if sigma > unit:  # precision-weighted: where the model is unsure, the offset hardly moves
+        a *= (unit / sigma) * (unit / sigma)
     step = e - st[0]
     if abs(z) >= cfg[C_GATE]:  # beyond the gate the offset follows ten times slower: not learned from a pulse,
         a *= SLOW_FACTOR  # yet a lasting change of the normal (a new load, a recalibrated sensor) is, in time;
