@@ -43,3 +43,37 @@ def test_a_regime_error_is_not_carried_into_the_next_regime():
     assert unweighted < -0.3  # an unweighted EWMA of 3 s learns most of the regime's error ...
     assert -0.2 < weighted < 0.0  # ... a precision-weighted one a fraction of it
     assert abs(0.0 - weighted) / unit < 2.0  # so the cruise's z starts under 2 (above 3 unweighted)
+
+
+def _alarms(z, refractory=None):
+    from vids.detect.response import REFRACTORY_S
+
+    cfg = response_config(drift=1.0, tau=1e9, gate=1e9, threshold=5.0, dt=0.05,
+                          refractory=REFRACTORY_S if refractory is None else refractory)
+    state = np.zeros(STATE_SIZE)
+    for k in range(4000):  # a long quiet start: the offset's running mean then hardly moves
+        page_step_z(state, cfg, 0.0, 1.0, k == 0)
+    return [bool(page_step_z(state, cfg, v, 1.0, False)[1]) for v in z]
+
+
+def _runs(alarm):
+    return int(np.sum(np.diff(np.r_[0, np.asarray(alarm, dtype=int)]) == 1))
+
+
+def test_a_sum_hovering_at_its_threshold_is_one_alarm_and_the_next_pwm_pulse_still_alarms():
+    # an event (released 0.3 s after its last push), then two pushes within 0.5 s of the release while
+    # the sum still sits above h: a flicker without the refractory, one alarm with it
+    z = np.zeros(120)
+    z[5:15] = 4.0
+    z[15:60] = 1.0  # at the drift: neither pushing nor decaying, so the sum stays at its cap
+    z[24] = z[28] = 2.0
+    assert _runs(_alarms(z, refractory=0.0)) == 2
+    assert _runs(_alarms(z)) == 1
+    z[40] = 2.0  # a push after the refractory is a new alarm: the rule only merges, it never mutes
+    assert _runs(_alarms(z)) == 2
+    # a PWM attack (1 s on, 1 s off at 20 Hz): every pulse alarms, from its first samples
+    pwm = np.where((np.arange(200) // 20) % 2 == 0, 6.0, -1.0)
+    pwm[:20] = 0.0
+    alarm = np.asarray(_alarms(pwm))
+    for start in range(40, 200, 40):
+        assert alarm[start:start + 3].any(), start

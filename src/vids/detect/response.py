@@ -28,7 +28,9 @@ and the alarm is on while a sum is above ``h`` *and* the present sample still
 pushes it (:math:`z_k > \\nu` for :math:`g^+`, :math:`z_k < -\\nu` for
 :math:`g^-`): it follows the attack's pulses and releases as soon as the evidence
 stops (it holds :data:`HOLD_S` after the last such sample, so that one event is
-one alarm rather than a flicker), instead of staying on through a PWM attack's gaps.  ``h`` is calibrated on
+one alarm rather than a flicker; and once it has ended, a new alarm cannot start for
+:data:`REFRACTORY_S`, so that a sum hovering at ``h`` after an event does not count as several), instead
+of staying on through a PWM attack's gaps.  ``h`` is calibrated on
 attack-free driving (:func:`vids.train`); a reset of the filter (a gap, the first
 sample) restarts everything.
 
@@ -52,30 +54,36 @@ from vids.detect.blocked import B_ON, B_VMIN, blocked_reset, blocked_update
 from vids.model.features import seconds_to_samples
 from vids.model.response import features_step, predict_step
 
-#: state: offset b, samples since reset, g+, g-, samples since the evidence last pushed a sum over h
-STATE_SIZE = 5
+#: state: offset b, samples since reset, g+, g-, samples since the evidence last pushed a sum over h,
+#: samples since the alarm was last on
+STATE_SIZE = 6
 #: config: drift, 1/tau*dt, gate, threshold, cap factor, hold (samples), one-sided (1: only g+),
-#: restart (1: the sums restart once an event has ended)
-C_DRIFT, C_ALPHA, C_GATE, C_H, C_CAP, C_HOLD, C_ONE_SIDED, C_RESTART = 0, 1, 2, 3, 4, 5, 6, 7
-CFG_SIZE = 8
+#: restart (1: the sums restart once an event has ended), refractory (samples)
+C_DRIFT, C_ALPHA, C_GATE, C_H, C_CAP, C_HOLD, C_ONE_SIDED, C_RESTART, C_REFRACTORY = 0, 1, 2, 3, 4, 5, 6, 7, 8
+CFG_SIZE = 9
 CAP_FACTOR = 1.5
 #: rate of the offset tracker beyond the gate, relative to within it
 SLOW_FACTOR = 0.1
 #: the alarm holds this long after the evidence last pushed (s): one event, not a flicker of alarms
 HOLD_S = 0.3
+#: once an alarm has ended, a new one cannot start for this long (s): a sum that hovers at its threshold
+#: after an event is one alarm, not a flicker of them; shorter than the gap of a PWM attack (1 s in the
+#: protocol) less :data:`HOLD_S`, so that its next pulse alarms on time
+REFRACTORY_S = 0.5
 
 
 
 def response_config(drift: float, tau: float, gate: float, threshold: float, dt: float,
                     cap_factor: float = CAP_FACTOR, hold: float = HOLD_S, one_sided: bool = False,
-                    restart: bool = False) -> np.ndarray:
+                    restart: bool = False, refractory: float = REFRACTORY_S) -> np.ndarray:
     """The test's config array; ``one_sided``: only more acceleration than commanded counts (a log
     without the brake pedal cannot tell an unlogged brake from a blocked throttle); ``restart``: once an
     alarm has released (no pushing sample for ``hold``), the sums restart from 0, so that a sum left
     at its cap by a long attack does not flicker on noise while it decays (for tests of lasting attacks;
     a PWM attack's next pulse is found sooner without it)."""
     return np.array([drift, dt / tau, gate, threshold, cap_factor, seconds_to_samples(hold, dt),
-                     1.0 if one_sided else 0.0, 1.0 if restart else 0.0], dtype=np.float64)
+                     1.0 if one_sided else 0.0, 1.0 if restart else 0.0, seconds_to_samples(refractory, dt)],
+                    dtype=np.float64)
 
 
 @njit(cache=True)
@@ -84,6 +92,7 @@ def page_reset(st):
     for i in range(STATE_SIZE):
         st[i] = 0.0
     st[4] = 1e9
+    st[5] = 1e9
 
 
 @njit(cache=True)
@@ -121,6 +130,10 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     else:
         st[4] += 1.0
     alarm = max(gp, gm) > h and st[4] <= cfg[C_HOLD]
+    if alarm and 0.0 < st[5] <= cfg[C_REFRACTORY]:  # it has just ended: the same event, not a new one
+        alarm = False
+        st[4] = cfg[C_HOLD] + 1.0  # and this push's evidence is spent (it does not alarm once the time is up)
+    st[5] = 0.0 if alarm else st[5] + 1.0
     if cfg[C_RESTART] != 0.0 and not alarm and max(gp, gm) > h:  # the event is over: start afresh
         st[2] = 0.0
         st[3] = 0.0
