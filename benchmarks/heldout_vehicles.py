@@ -12,7 +12,7 @@ Per vehicle: the default detector (``vids.train`` with no options) is trained on
 (urban, suburban, highway, mixed), run on four 900 s attack-free drives (1 h: false alarms per
 hour) and on two 60 s drives per preset for each attack family of ``vids reproduce``
 (:data:`vids.report.vehicles.FAMILIES`), scored as there (observable pulses or windows detected,
-median delay, per-sample F1 over the oracle's, isolation).  About 2 min per vehicle here.
+median delay, per-sample F1 over the oracle's, isolation).  About 70 s per vehicle here.
 
 Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport]``.
 """

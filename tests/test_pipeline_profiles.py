@@ -18,6 +18,14 @@ def test_robust_is_the_default_profile():
     assert DEFAULT_PROFILE == "robust"
 
 
+def test_vids_train_says_which_switches_the_robust_profile_turns_on():
+    """The CLI keeps its own list (importing the profiles at start-up would load the whole pipeline)."""
+    from vids.commands.train import OFF_IN_ROBUST, SWITCHES
+
+    robust = PROFILES["robust"].settings
+    assert {n for n in SWITCHES if not robust.get(n)} == set(OFF_IN_ROBUST)
+
+
 def test_paper_profile_keeps_the_papers_settings():
     model = trained_model(profile="paper")
     d = model.detector

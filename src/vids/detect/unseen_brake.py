@@ -111,8 +111,3 @@ def page_accel(r_accel: np.ndarray, throttle: np.ndarray) -> np.ndarray:
 def page_accel_step(r_accel: float, throttle: float) -> float:
     """:func:`page_accel` for one sample."""
     return 0.0 if (throttle <= PEDAL_REST and r_accel < 0.0) else r_accel
-
-
-def window_alarm(s1_adjusted, s2, t1: float, t2: float):
-    """The window test on :math:`\\tilde s_1`: :math:`|\\tilde s_1| > t_1 \\wedge s_2 > t_2`."""
-    return (np.abs(s1_adjusted) > t1) & (s2 > t2)

@@ -215,7 +215,8 @@ class Monitor:
         s1, r_page = o[K.O_S1], o[K.O_R + 2]
         if self._unseen:  # no brake channel: braking explains a car slower than predicted (as in batch)
             share = unseen_step(self._unseen_ring, self._unseen_state, o[K.O_R + 2], values[0] <= PEDAL_REST,
-                                restart, any(math.isfinite(o[K.O_R + i]) for i in range(3)))
+                                restart, math.isfinite(o[K.O_R]) or math.isfinite(o[K.O_R + 1])
+                                or math.isfinite(o[K.O_R + 2]))
             s1 = o[K.O_S1] - self._w_accel * share
             if share != 0.0:
                 alarm = bool(abs(s1) > self._cfg[K.C_T1] and o[K.O_S2] > self._cfg[K.C_T2])

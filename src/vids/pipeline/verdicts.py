@@ -86,14 +86,14 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
 def unseen_brake(model, trace, out, table, method: str, threshold: float | None):
     """The window statistic and alarm and the Page test's residuals with the negative acceleration
     innovation of a released pedal left out (:mod:`vids.detect.unseen_brake`): ``(table, residuals)``."""
-    from vids.detect.unseen_brake import explained, page_accel, window_alarm
+    from vids.detect.cusum import alarms
+    from vids.detect.unseen_brake import explained, page_accel
 
     throttle = trace["throttle"].to_numpy(dtype=np.float64)
     share = explained(out[:, K.O_R:K.O_R + 3], throttle, out[:, K.O_RESET] != 0.0, model.detector.window)
     s1 = out[:, K.O_S1] - model.detector.w1[2] * share
     t1 = model.threshold(method) if threshold is None else float(threshold)
-    hit = np.where(share != 0.0, window_alarm(s1, out[:, K.O_S2], t1, model.detector.gamma * t1),
-                   out[:, K.O_ALARM] != 0.0)
+    hit = np.where(share != 0.0, alarms(s1, out[:, K.O_S2], t1, model.detector.gamma), out[:, K.O_ALARM] != 0.0)
     table["s1"] = s1
     table["alarm"] = hit.astype(np.int8)
     residuals = out[:, K.O_R:K.O_R + 3].copy()
