@@ -5,14 +5,16 @@ developed on.  This benchmark asks what a fleet operator asks: does the default 
 on 30 min of a *new* car's normal driving, hold up on that car?  Three cars are defined here and
 only here (they are registered in this process and never enter the catalogue, so that no setting
 is tuned to them): a small petrol city car (1.15 t, 5-speed automatic, slow engine response), a
-rear-drive sports saloon (1.65 t, 500 N m, 8-speed automatic, quick shifts) and a large electric
-car (2.1 t, 220 kW, strong one-pedal regeneration), each with its own sensor noise.
+rear-drive sports saloon (1.65 t, 500 N m, 8-speed automatic, quick shifts), a large electric
+car (2.1 t, 220 kW, strong one-pedal regeneration), and, added in round 6, a diesel compact with a
+7-speed dual-clutch box, a 2.4 t pickup with a 10-speed automatic and noisy sensors, and a small
+electric car with weak regeneration, each with its own sensor noise.
 
 Per vehicle: the default detector (``vids.train`` with no options) is trained on four 450 s drives
 (urban, suburban, highway, mixed), run on four 900 s attack-free drives (1 h: false alarms per
 hour) and on two 60 s drives per preset for each attack family of ``vids reproduce``
 (:data:`vids.report.vehicles.FAMILIES`), scored as there (observable pulses or windows detected,
-median delay, per-sample F1 over the oracle's, isolation).  About 70 s per vehicle here.
+median delay, per-sample F1 over the oracle's, isolation).  About 45-70 s per vehicle here.
 
 Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport]``.
 """
@@ -59,6 +61,38 @@ _EV_LARGE = VehicleParams(
     brake_force_max=19000.0, friction=1.0, throttle_lag=0.06, brake_lag=0.07,
     cornering_front=12.0, cornering_rear=17.0)
 
+_DIESEL = VehicleParams(
+    mass=1450.0, yaw_inertia=2300.0, cg_to_front=1.05, cg_to_rear=1.58, cg_height=0.55,
+    wheel_radius=0.32, wheel_inertia=3.4, drag_area=0.66, rolling_coeff=0.011,
+    torque_rpm=(800, 1000, 1250, 1500, 1750, 2500, 3000, 3500, 4000, 4500, 4800, 5000),
+    torque_max=(110, 150, 220, 300, 340, 340, 320, 290, 250, 200, 120, 0),
+    drag_torque_base=20.0, drag_torque_per_rpm=0.012, engine_inertia=0.22,
+    stall_rpm=2000.0, creep_torque=10.0, redline_rpm=4800.0,
+    gear_ratios=(3.56, 2.53, 1.68, 1.02, 0.79, 0.64, 0.53), final_drive=3.3, driveline_efficiency=0.92,
+    upshift_rpm=(1500.0, 4300.0), downshift_rpm=(1000.0, 2000.0), shift_time=0.15, min_shift_interval=0.7,
+    brake_force_max=13000.0, friction=0.98, throttle_lag=0.25, brake_lag=0.08,
+    cornering_front=11.5, cornering_rear=17.5)
+_PICKUP = VehicleParams(
+    mass=2400.0, yaw_inertia=5000.0, cg_to_front=1.55, cg_to_rear=2.15, cg_height=0.85,
+    wheel_radius=0.40, wheel_inertia=8.0, drag_area=1.25, rolling_coeff=0.014, driven_axle="rear",
+    torque_rpm=(800, 1000, 1500, 2000, 2500, 3000, 3500, 4000, 4500, 5000, 5500, 6000),
+    torque_max=(250, 300, 400, 460, 500, 530, 540, 530, 510, 470, 400, 0),
+    drag_torque_base=25.0, drag_torque_per_rpm=0.014, engine_inertia=0.35, redline_rpm=5800.0,
+    gear_ratios=(4.70, 2.99, 2.15, 1.80, 1.52, 1.28, 1.0, 0.85, 0.69, 0.64), final_drive=3.31,
+    driveline_efficiency=0.87, upshift_rpm=(1500.0, 5500.0), downshift_rpm=(850.0, 2200.0),
+    shift_time=0.25, min_shift_interval=0.6, brake_force_max=22000.0, friction=0.85,
+    max_steer_angle=0.6, steer_rate_max=0.55, throttle_lag=0.2, brake_lag=0.11, steer_lag=0.09,
+    cornering_front=8.5, cornering_rear=12.0, tyre_shape=1.4)
+_EVS_RPM, _EVS_TORQUE = electric_torque_curve(160.0, 60e3, 12000.0)
+_EV_SMALL = VehicleParams(
+    mass=1100.0, yaw_inertia=1500.0, cg_to_front=0.95, cg_to_rear=1.45, cg_height=0.5,
+    wheel_radius=0.29, wheel_inertia=2.4, drag_area=0.64, rolling_coeff=0.010,
+    torque_rpm=_EVS_RPM, torque_max=_EVS_TORQUE, engine_inertia=0.03, redline_rpm=12000.0,
+    gear_ratios=(8.2,), final_drive=1.0, driveline_efficiency=0.95, powertrain="electric",
+    regen_pedal=0.04, regen_torque=30.0, regen_power=20e3, regen_fade_speed=3.0,
+    brake_force_max=10000.0, friction=0.92, throttle_lag=0.1, brake_lag=0.09,
+    cornering_front=10.5, cornering_rear=16.0)
+
 #: the held-out cars: never in :data:`vids.simulate.vehicles.VEHICLES` outside this benchmark
 HELD_OUT = {
     "city": Vehicle(_CITY, SensorParams(speed_sigma=0.07, yaw_rate_sigma=0.006, accel_sigma=0.12,
@@ -68,6 +102,14 @@ HELD_OUT = {
                      "rear-drive sports saloon, 1.65 t, 500 N m, 8-speed automatic"),
     "ev-large": Vehicle(_EV_LARGE, SensorParams(speed_sigma=0.05, yaw_rate_sigma=0.005, accel_sigma=0.09),
                         "large electric car, 2.1 t, 220 kW, strong one-pedal regeneration"),
+    "diesel": Vehicle(_DIESEL, SensorParams(speed_sigma=0.06, yaw_rate_sigma=0.005, accel_sigma=0.15,
+                                            accel_bias_sigma=0.05),
+                      "diesel compact, 1.45 t, 340 N m from 1750 rpm, 7-speed dual-clutch (0.15 s shifts)"),
+    "pickup": Vehicle(_PICKUP, SensorParams(speed_sigma=0.08, speed_scale_sigma=0.006, yaw_rate_sigma=0.007,
+                                            accel_sigma=0.18, accel_bias_sigma=0.05),
+                      "full-size pickup, 2.4 t, V8 540 N m, 10-speed automatic, rear drive, noisy sensors"),
+    "ev-small": Vehicle(_EV_SMALL, SensorParams(speed_sigma=0.05, yaw_rate_sigma=0.005, accel_sigma=0.1),
+                        "small electric car, 1.1 t, 60 kW, front drive, weak regeneration (a brake-pedal driver)"),
 }
 PRESETS = ("urban", "suburban", "highway", "mixed")
 

@@ -143,3 +143,37 @@ def test_a_model_file_without_the_response_bounds_loads_unbounded(robust, tmp_pa
     m = vids.load_model(old)
     assert m.response.target[4] < -1e8 and m.response.target[5] > 1e8
     np.testing.assert_array_equal(m.response.target[:4], robust.response.target[:4])
+
+
+
+def _pause_after(robust, push):
+    """Run the response test over a drive whose acceleration reads ``push`` m/s^2 more than commanded over
+    10-15 s, then pause it 15-20 s: ``(statistic before, state before, state after the pause, runner)``."""
+    from vids.pipeline.response import _resets, response_samples
+
+    tr = drive(40.0, seed=41)
+    t = tr["t"].to_numpy()
+    tr.loc[(t >= 10.0) & (t < 15.0), "accel"] += push
+    runner = robust.response_runner()
+    samples = response_samples(tr, "accel", runner.model.command)
+    resets = _resets(tr, robust.sample_interval, robust.max_gap)
+    k_pause, k_resume = int(np.searchsorted(t, 15.0)), int(np.searchsorted(t, 20.0))
+    before = runner.run(samples[:k_pause], resets[:k_pause])
+    state = runner.state.copy()
+    paused = runner.run(samples[k_pause:k_resume], resets[k_pause:k_resume], np.ones(k_resume - k_pause, bool))
+    assert np.isnan(paused[:, 0]).all() and (paused[:, 3] == 0.0).all() and (paused[:, 4] == 0.0).all()
+    return before[-1, 3], state, runner.state.copy()
+
+
+def test_a_pause_restarts_a_response_sum_over_h_and_keeps_one_under_it(robust):
+    """An event reported before a stop is not a new one at the launch after it: a sum over ``h`` restarts
+    at the pause; a sum under it is evidence still to be completed and waits, as the offset does."""
+    h = robust.response_threshold
+    high, before, after = _pause_after(robust, 2.0)  # far more acceleration than commanded: over h
+    assert high > h and after[2] == 0.0 and after[3] == 0.0 and after[0] == before[0]
+    for push in (0.2, 0.15, 0.1, 0.07, 0.05):  # a smaller push leaves the sum between 0 and h
+        low, before, after = _pause_after(robust, push)
+        if 0.0 < low < h:
+            break
+    assert 0.0 < low < h
+    np.testing.assert_array_equal(after[:4], before[:4])  # offset, count and both sums wait

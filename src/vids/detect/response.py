@@ -17,8 +17,9 @@ is unsure -- full throttle at motorway speed, blended friction and regenerative 
 moves it, so that its error is not carried into the next regime, where it held the sum at its cap
 for seconds: docs/results.md, "Round 5"); a sample beyond the gate does not move the offset, so an
 attack is not learned as the new normal.  While the commands are not in control (automatic drive, a
-stop: :mod:`vids.detect.automatic`, :mod:`vids.detect.standstill`) the test pauses: its state
-waits.  Then (Page 1954)
+stop: :mod:`vids.detect.automatic`, :mod:`vids.detect.standstill`) the test pauses: the offset and a
+sum under ``h`` wait (evidence to be completed after the stop), a sum over ``h`` restarts (the event it
+reported before the stop is not a new one at the launch: docs/results.md, "Round 6").  Then (Page 1954)
 
 .. math::
     g^+_k = \\min(c h, \\max(0, g^+_{k-1} + z_k - \\nu)), \\qquad
@@ -169,8 +170,9 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
     """Features, prediction and tests for one sample; ``out = [e, sigma, z, p, alarm, G, blocked alarm]``
     (``alarm``: the Page test's; ``G`` the blocked-command statistic of :mod:`vids.detect.blocked`,
     config ``gcfg``, state ``gst``); ``zs`` scratch of :func:`scratch_size` floats.  ``pause``: the
-    commands are not in control (automatic drive, a stop): the command history moves on, the tests' states
-    do not, and nothing is reported (``e`` NaN, no statistic, no alarm)."""
+    commands are not in control (automatic drive, a stop): the command history moves on, the offset and a
+    sum under ``h`` wait, a sum over ``h`` restarts, and nothing is reported (``e`` NaN, no statistic, no
+    alarm)."""
     if reset:
         head_count[0] = 0.0
         head_count[1] = 0.0
@@ -179,6 +181,12 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
     if pause:
         if reset:
             page_reset(st)
+        # a sum over h restarts (an event reported before the stop, or its aftermath, is not a new one at
+        # the launch after it); a sum under h waits with the offset: evidence still to be completed
+        if max(st[2], st[3]) > cfg[C_H]:
+            st[2] = 0.0
+            st[3] = 0.0
+            st[4] = 1e9
         out[0] = np.nan
         out[1] = np.nan
         out[2] = np.nan

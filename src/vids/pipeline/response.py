@@ -229,11 +229,28 @@ def _statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float,
 def calibrate_blocked(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
                       target: float, headroom: float, one_sided: bool = False) -> tuple[float, dict]:
     """The blocked-command test's threshold (:mod:`vids.detect.blocked`): the false-alarms-per-hour rule on
-    the attack-free ``traces``, times ``headroom`` (the cross-fitted calibration may raise it)."""
+    the attack-free ``traces``, times ``headroom`` (the cross-fitted calibration may raise it), and never
+    below :func:`lorden_threshold`."""
     own = calibrate_false_alarms_per_hour(_statistics(model, config, traces, dt, max_gap, one_sided, column=5),
                                           dt, target)
-    h = headroom * own.threshold
-    return float(h), {"own": own.to_dict(), "headroom": headroom, "threshold": float(h)}
+    floor = lorden_threshold(dt, target)
+    h = max(headroom * own.threshold, floor)
+    return float(h), {"own": own.to_dict(), "headroom": headroom, "floor": floor, "threshold": float(h)}
+
+
+def lorden_threshold(dt: float, false_alarms_per_hour: float) -> float:
+    """The least threshold (in nats) of a CUSUM of log-likelihood ratios for ``false_alarms_per_hour``:
+    :math:`h = \ln(\text{samples per hour} / \text{target})`, so that the mean time between false alarms,
+    at least :math:`e^h` samples for exact likelihoods (Lorden 1971), is an hour over the target.
+
+    The blocked-command statistic is zero almost everywhere (its evidence needs a command and speed),
+    so half an hour of calibration holds a handful of excursions and the rule can land just above the
+    largest of them: on the ev of the catalogue 2.7, then a lift-off's 9.7 on a new hour was an alarm.
+
+    >>> round(lorden_threshold(0.05, 1.0), 2)
+    11.18
+    """
+    return float(np.log(3600.0 / (dt * false_alarms_per_hour)))
 
 
 def calibrate_response(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
