@@ -14,7 +14,8 @@ Per vehicle: the default detector (``vids.train`` with no options) is trained on
 (urban, suburban, highway, mixed), run on four 900 s attack-free drives (1 h: false alarms per
 hour) and on two 60 s drives per preset for each attack family of ``vids reproduce``
 (:data:`vids.report.vehicles.FAMILIES`), scored as there (observable pulses or windows detected,
-median delay, per-sample F1 over the oracle's, isolation).  About 45-70 s per vehicle here.
+median delay, per-sample F1 over the oracle's, isolation).  About 20 s per vehicle on this 2-core
+machine when it is quiet, 70 s when it is loaded.
 
 Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport]``.
 """
