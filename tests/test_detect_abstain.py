@@ -177,3 +177,13 @@ def test_a_pause_restarts_a_response_sum_over_h_and_keeps_one_under_it(robust):
             break
     assert 0.0 < low < h
     np.testing.assert_array_equal(after[:4], before[:4])  # offset, count and both sums wait
+
+
+def test_the_blocked_threshold_is_never_below_lordens_bound(robust):
+    """ln(samples per hour / target): the least a CUSUM of log-likelihood ratios needs for its target."""
+    from vids.pipeline.response import lorden_threshold
+
+    floor = lorden_threshold(robust.sample_interval, robust.detector.false_alarms_per_hour)
+    assert np.isclose(floor, np.log(3600.0 / robust.sample_interval))
+    assert np.isfinite(robust.blocked_threshold) and robust.blocked_threshold >= floor
+    assert robust.training["calibration"]["ukf-mlp/blocked"]["floor"] == floor

@@ -240,12 +240,12 @@ def calibrate_blocked(model: ResponseModel, config: ResponseConfig, traces, dt: 
 
 def lorden_threshold(dt: float, false_alarms_per_hour: float) -> float:
     """The least threshold (in nats) of a CUSUM of log-likelihood ratios for ``false_alarms_per_hour``:
-    :math:`h = \ln(\text{samples per hour} / \text{target})`, so that the mean time between false alarms,
-    at least :math:`e^h` samples for exact likelihoods (Lorden 1971), is an hour over the target.
+    :math:`h = \\ln(\\text{samples per hour} / \\text{target})`, so that the mean time between false
+    alarms, at least :math:`e^h` samples for exact likelihoods (Lorden 1971), is an hour over the target.
 
     The blocked-command statistic is zero almost everywhere (its evidence needs a command and speed),
-    so half an hour of calibration holds a handful of excursions and the rule can land just above the
-    largest of them: on the ev of the catalogue 2.7, then a lift-off's 9.7 on a new hour was an alarm.
+    so half an hour of calibration holds only a handful of excursions, and the rule can land just above
+    the largest of them (docs/results.md, "Round 6").
 
     >>> round(lorden_threshold(0.05, 1.0), 2)
     11.18
