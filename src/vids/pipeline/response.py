@@ -5,8 +5,12 @@ Model: :mod:`vids.model.response`; test: :mod:`vids.detect.response`.
 Fitting (:func:`fit_response`): feature rows of every attack-free, complete,
 non-outlier sample after the first second of its segment; per trace, the first
 80 % train and the last 20 % validate (chronological, as the paper's MLP); the
-mean network first, then the scale network on :math:`\\log(|e| + \\epsilon)` of the
-mean network's residuals (:math:`\\epsilon` = a tenth of their median), then ``c``.
+mean network first, then the scale network on :math:`\\log(|e| + \\epsilon)` of
+*out-of-fold* residuals (:math:`\\epsilon` = a tenth of their median): each half of every
+drive's training rows predicted by a mean network fitted on the other halves
+(:func:`_out_of_fold`), so that the scale is the error the model makes on driving it has not
+seen; then ``c``, so that the median of :math:`|e| / (c \\hat\\sigma)` over those residuals is
+that of a unit normal.
 
 Calibration (:func:`calibrate_response`): the Page statistic of the attack-free
 training drives gives a threshold by the false-alarms-per-hour rule
@@ -35,6 +39,10 @@ from vids.model.features import segments, usable_rows
 from vids.model.net import fit_net, net_predict
 from vids.model.response import MAX_GEARS, ResponseModel, bin_samples, trace_features
 
+#: folds of the out-of-fold residuals the scale network learns from (the halves of each drive)
+SCALE_FOLDS = 2
+#: the most epochs of a fold's network (the cross-fitted calibration's, too)
+FOLD_EPOCHS = 150
 #: warm-up after a reset that calibration leaves out (seconds)
 WARMUP_S = 1.0
 
@@ -150,8 +158,13 @@ def fit_response(traces: list[pd.DataFrame], dt: float, max_gap: float, config: 
     zx, zv = (np.clip(x, lo, hi) - mu) / sd, (np.clip(xv, lo, hi) - mu) / sd
     mean_fit = fit_net(zx, (y - ym) / ys, zv, (yv - ym) / ys, config.hidden, rng, max_epochs=config.max_epochs)
     y_lo, y_hi = float(min(y.min(), yv.min())), float(max(y.max(), yv.max()))
-    e = y - np.clip(net_predict(mean_fit.theta, mean_fit.n_in, mean_fit.hidden, zx) * ys + ym, y_lo, y_hi)
-    ev = yv - np.clip(net_predict(mean_fit.theta, mean_fit.n_in, mean_fit.hidden, zv) * ys + ym, y_lo, y_hi)
+
+    def predict(theta, z):
+        return np.clip(net_predict(theta, mean_fit.n_in, mean_fit.hidden, z) * ys + ym, y_lo, y_hi)
+
+    e = y - predict(mean_fit.theta, zx)
+    ev = yv - predict(mean_fit.theta, zv)
+    e = _out_of_fold(e, zx, y, zv, yv, [len(a) for a in tr_y], ym, ys, predict, config, rng)
     eps = 0.1 * float(np.median(np.abs(e))) + 1e-6
     hs = max(config.hidden // 2, 2)
     scale_fit = fit_net(zx, np.log(np.abs(e) + eps), zv, np.log(np.abs(ev) + eps), hs, rng,
@@ -163,6 +176,27 @@ def fit_response(traces: list[pd.DataFrame], dt: float, max_gap: float, config: 
     floor = 0.5 * float(np.median(np.abs(e))) / 0.6745
     return ResponseModel(bins, n_gears, lo, hi, mu, sd, mean_fit.theta, mean_fit.hidden, scale_fit.theta,
                          scale_fit.hidden, np.array([ym, ys, c, floor, y_lo, y_hi]), command)
+
+
+def _out_of_fold(e, zx, y, zv, yv, lengths, ym, ys, predict, config: ResponseConfig, rng) -> np.ndarray:
+    """The residuals ``e`` of the training rows, each replaced by that of a mean network fitted without it.
+
+    The rows of each drive (``lengths``, in order) are cut into :data:`SCALE_FOLDS` consecutive parts;
+    fold :math:`k` is every drive's :math:`k`-th part, predicted by a network fitted on the other folds
+    (early stopping on the common validation rows ``zv``, ``yv``).  The scale network then learns the
+    error of a model on driving it has not seen: the fitted network's own residuals are smallest exactly
+    where it overfits (few samples, a regime of its own), and there a new drive raised false alarms
+    (docs/results.md, "Round 7")."""
+    fold = np.concatenate([np.arange(n) * SCALE_FOLDS // max(n, 1) for n in lengths])
+    out = np.array(e, dtype=np.float64, copy=True)
+    for k in range(SCALE_FOLDS):
+        fit_on, held = fold != k, fold == k
+        if fit_on.sum() < 100 or not held.any():
+            continue  # too few rows to refit: those keep the fitted network's residuals
+        f = fit_net(zx[fit_on], (y[fit_on] - ym) / ys, zv, (yv - ym) / ys, config.hidden, rng,
+                    max_epochs=min(config.max_epochs, FOLD_EPOCHS))
+        out[held] = y[held] - predict(f.theta, zx[held])
+    return out
 
 
 class ResponseRunner:
@@ -265,7 +299,7 @@ def calibrate_response(model: ResponseModel, config: ResponseConfig, traces, dt:
               for tr in traces if len(tr) >= 4 * int(round(60.0 / dt))]
     if config.cross_fit and halves:
         held = []
-        quick = replace(config, max_epochs=min(config.max_epochs, 150))
+        quick = replace(config, max_epochs=min(config.max_epochs, FOLD_EPOCHS))
         for fit_on, test_on in ((0, 1), (1, 0)):
             try:
                 fold = fit_response([p[fit_on] for p in halves], dt, max_gap, quick, rng, use_gear, signal,
