@@ -61,3 +61,13 @@ def test_every_command_of_the_readme_tour_parses():
         args = parser.parse_args(shlex.split(c)[1:])
         if getattr(args, "replay", None):
             assert args.car or args.mapping, c  # the replayed log must be decoded
+
+
+def test_every_registered_command_is_offered_and_a_missing_module_is_not_hidden(monkeypatch):
+    import vids.cli as cli
+
+    help_text = cli.build_parser().format_help()
+    assert all(name in help_text for name in cli.COMMANDS)
+    monkeypatch.setitem(cli.COMMANDS, "ghost", "vids.commands.no_such_command")
+    with pytest.raises(ModuleNotFoundError):
+        cli.build_parser()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import vids.pipeline.response as R
+from _plant import trained_model
 from vids.model.net import net_predict
 from vids.pipeline.response import ResponseConfig, ResponseRunner, fit_response, response_samples
 
@@ -79,3 +80,19 @@ def test_the_scale_covers_the_error_on_a_new_drive(monkeypatch):
     monkeypatch.setattr(R, "SCALE_FOLDS", 0)
     in_sample = fit_response(train, 0.05, 1.0, ResponseConfig(enabled=True), np.random.default_rng(0), True)
     assert _median_z(in_sample, new) > 1.15
+
+
+@pytest.fixture(scope="module")
+def robust():
+    return trained_model(profile="robust")
+
+
+def test_the_response_threshold_is_never_below_lordens_bound_in_its_units(robust):
+    """ln(N / F) / (2 nu): a sum of z - nu is the log-likelihood ratio of a 2 nu shift over 2 nu."""
+    from vids.pipeline.response import lorden_threshold, response_floor
+
+    drift = robust.response_config.drift
+    floor = response_floor(robust.sample_interval, robust.detector.false_alarms_per_hour, drift)
+    assert floor == pytest.approx(lorden_threshold(robust.sample_interval, 1.0) / (2.0 * drift))
+    assert robust.response_threshold >= floor
+    assert robust.training["calibration"]["ukf-mlp/response"]["floor"] == floor

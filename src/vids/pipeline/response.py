@@ -287,14 +287,30 @@ def lorden_threshold(dt: float, false_alarms_per_hour: float) -> float:
     return float(np.log(3600.0 / (dt * false_alarms_per_hour)))
 
 
+def response_floor(dt: float, false_alarms_per_hour: float, drift: float) -> float:
+    """The least threshold of the response test's sums :math:`\\sum (z_k - \\nu)`: Lorden's bound
+    (:func:`lorden_threshold`) for a shift of :math:`\\delta = 2 \\nu` standard deviations, whose
+    log-likelihood ratio per sample is :math:`\\delta (z_k - \\nu)`, so :math:`h \\ge \\ln(N / F) / (2 \\nu)`.
+
+    The own calibration sees the training drives' residuals with a scale learned out of fold
+    (:func:`_out_of_fold`), which reads them small; with drives too short to cross-fit, that is all it
+    has (docs/results.md, "Round 7").
+
+    >>> round(response_floor(0.05, 1.0, 1.0), 2)
+    5.59
+    """
+    return lorden_threshold(dt, false_alarms_per_hour) / (2.0 * drift)
+
+
 def calibrate_response(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
                        target: float, rng: np.random.Generator, use_gear: bool,
                        one_sided: bool = False, signal: str = "accel") -> tuple[float, dict]:
-    """Threshold ``h`` and the calibration record (module docstring)."""
+    """Threshold ``h`` and the calibration record (module docstring), never below :func:`response_floor`."""
     own = calibrate_false_alarms_per_hour(_statistics(model, config, traces, dt, max_gap, one_sided, signal), dt,
                                           target)
-    h = config.headroom * own.threshold
-    record = {"own": own.to_dict(), "headroom": config.headroom}
+    floor = response_floor(dt, target, config.drift)
+    h = max(config.headroom * own.threshold, floor)
+    record = {"own": own.to_dict(), "headroom": config.headroom, "floor": floor}
     halves = [(tr.iloc[: len(tr) // 2].reset_index(drop=True), tr.iloc[len(tr) // 2:].reset_index(drop=True))
               for tr in traces if len(tr) >= 4 * int(round(60.0 / dt))]
     if config.cross_fit and halves:
