@@ -1,7 +1,7 @@
 """Robustness of the command line: bad input files give one located line, exit 2, no output.
 
 Every corruption is made from a real trace and fed to ``vids detect`` / ``train`` /
-``evaluate``.  The contract (DESIGN.md, "CLI"): exit status 2, exactly one line on
+``evaluate``.  The contract (docs/design.md, "CLI"): exit status 2, exactly one line on
 stderr naming the file (and the column and row where they exist), no traceback,
 and no output file left behind (nor a temporary one).
 

@@ -1,6 +1,6 @@
 """Attacks on the model file: fuzzed bytes, edited headers, pickles and checksums.
 
-The contract (DESIGN.md, "Model file"; :mod:`vids.pipeline.modelfile`): loading a
+The contract (docs/design.md, "Model file"; :mod:`vids.pipeline.modelfile`): loading a
 file that is not exactly a model vids wrote gives a :class:`ModelFileError` naming
 the file -- never another exception, and never a silently different model; no
 code in a model file is ever executed (no pickle); the arrays carry a SHA-256

@@ -1,4 +1,4 @@
-"""Attacks on the vehicle: a catalogue of modes on actuators and sensors (DESIGN.md, "Attacks").
+"""Attacks on the vehicle: a catalogue of modes on actuators and sensors (docs/design.md, "Attacks").
 
 >>> a = parse_attack("dos-sensor:speed+accel@20s,period=2s,duty=0.5,end=80s")
 >>> a.kind, a.channels, a.spec()

@@ -1,6 +1,6 @@
 """The attack seam: what every attack is, and the one kernel that applies any of them.
 
-An attack (DESIGN.md, "Attacks") has a *mode* (what it does to a value), a *side*
+An attack (docs/design.md, "Attacks") has a *mode* (what it does to a value), a *side*
 (``actuator``: the commands ``throttle``, ``brake``, ``steer`` that the plant
 receives; ``sensor``: the readings ``speed``, ``yaw_rate``, ``accel``), the
 *channels* it targets, and a *schedule* (when it is on).
@@ -128,7 +128,7 @@ def num_text(x: float) -> str:
 
 @runtime_checkable
 class Attack(Protocol):
-    """What every attack offers (DESIGN.md, "Attacks")."""
+    """What every attack offers (docs/design.md, "Attacks")."""
 
     mode: ClassVar[str]
     side: str

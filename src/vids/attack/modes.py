@@ -1,4 +1,4 @@
-"""The attack modes (DESIGN.md, "Attacks"), one small class each, and their registry.
+"""The attack modes (docs/design.md, "Attacks"), one small class each, and their registry.
 
 A mode builds the :class:`~vids.attack.base.Plan` that rewrites one channel on the
 active samples (see :mod:`vids.attack.base`); adding a mode is one class here and

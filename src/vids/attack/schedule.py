@@ -1,4 +1,4 @@
-"""When an attack is on: a window or a PWM schedule (DESIGN.md, "Attacks").
+"""When an attack is on: a window or a PWM schedule (docs/design.md, "Attacks").
 
 A sample at time ``t`` is *active* under a :class:`Window` when ``start <= t < end``,
 and under a :class:`PwmSchedule` when::

@@ -50,11 +50,9 @@ class PageConfig:
     false-alarm rule finds on the training drives (:func:`vids.train`).
 
     The headroom exists because the rule sees the residuals of the very drives
-    the MLP was fitted on, whose tails are lighter than a new drive's: on 12
-    separate attack-free drives of 10 min (seeds 2000-2011, not used by
-    ``vids reproduce``), the rule's own threshold was exceeded on 6 of them,
-    twice it on 2, 2.5 times it on 1; the actuator-DoS F1 fell only from 0.632
-    to 0.618 between 1x and 2.5x, because attacks drive the sums far beyond.
+    the MLP was fitted on, whose tails are lighter than a new drive's; attacks
+    drive the sums far beyond it (the measurements: docs/results.md, "Evidence
+    moved out of the code").
     """
 
     drift: float = 0.0

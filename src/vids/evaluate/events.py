@@ -1,6 +1,6 @@
 """Event metrics: attack pulses detected, their delays, false alarms per hour.
 
-Definitions (DESIGN.md, "Metrics"):
+Definitions (docs/design.md, "Metrics"):
 
 * a **pulse** is a run of ``attack == 1``;
 * it is **observable** when the attack changed at least ``min_changed`` (2) of

@@ -1,4 +1,4 @@
-"""Per-sample detection metrics (DESIGN.md, "Metrics"; the paper's Table 3).
+"""Per-sample detection metrics (docs/design.md, "Metrics"; the paper's Table 3).
 
 .. math::
 

@@ -1,4 +1,4 @@
-"""What an attack actually changed: the oracle alarm and its F1 (DESIGN.md, "Metrics").
+"""What an attack actually changed: the oracle alarm and its F1 (docs/design.md, "Metrics").
 
 A DoS that zeroes a released pedal, or a reading already near zero, changes
 nothing that any detector could see.  A sample is *changed* when

@@ -5,7 +5,7 @@ is not one is an error naming its row); convert time to seconds and check that i
 strictly increasing; convert each channel to its unit (:mod:`vids.ingest.mapping`);
 check the rate; optionally resample; validate against the trace schema.
 
-The rate is kept as logged when it is within 5..100 Hz (DESIGN.md, "Trace").  With
+The rate is kept as logged when it is within 5..100 Hz (docs/design.md, "Trace").  With
 ``rate=`` the trace is put on the uniform grid :math:`g_k = k / f` of the log's clock
 (:func:`vids.can.resample.grid_time`), each grid sample holding, per column, the
 latest row at or before :math:`g_k`, never a later one.  Either way ``t`` counts from
@@ -34,7 +34,7 @@ from vids.ingest.readers import RawLog, read_log
 from vids.ingest.units import CHANNELS
 from vids.trace.schema import check_time, validate_trace
 
-#: the trace contract's rates (DESIGN.md, "Trace")
+#: the trace contract's rates (docs/design.md, "Trace")
 MIN_RATE_HZ, MAX_RATE_HZ = 5.0, 100.0
 _MISSING = {"", "nan", "NaN", "NAN", "NA", "N/A", "n/a", "null", "NULL", "None", "-"}
 _COMMA_NUMBER = re.compile(r"^[+-]?\d*,\d+(?:[eE][+-]?\d+)?$")

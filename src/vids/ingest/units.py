@@ -1,6 +1,6 @@
 """Units of decoded-signal logs and their factors to the trace's units.
 
-Each trace channel has one unit (DESIGN.md, "Trace"): SI for the measurements, 1 for the
+Each trace channel has one unit (docs/design.md, "Trace"): SI for the measurements, 1 for the
 normalised commands.  :data:`UNITS` lists, per channel, the source units vids knows and
 the factor that takes a value in that unit to the channel's unit.  The normalised
 channels (``throttle``, ``brake``, ``regen`` in [0, 1]; ``steer`` in [-1, 1]) take ``1``

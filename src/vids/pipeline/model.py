@@ -270,7 +270,7 @@ class Model:
         pandas.DataFrame
             ``t, alarm, s1, s2, r_speed, r_yaw_rate, r_accel, nis, gated,
             missing, reset, bridged`` (+ ``attack`` when the trace has it);
-            DESIGN.md "Verdicts".  ``gated`` is a bitmask of the readings left
+            docs/design.md "Verdicts".  ``gated`` is a bitmask of the readings left
             out of the update by the innovation gate (1 speed, 2 yaw_rate,
             4 accel; always 0 with the gate off); ``nis`` is over the readings
             used in the update.  ``missing``, ``reset``, ``bridged`` are the

@@ -18,10 +18,9 @@ Steps (paper "Data Preprocessing" and "Parameters", plus what the paper leaves o
    per hour (default 1), or for a per-sample ``false_alarm_rate`` when one is
    given (:mod:`vids.detect.calibrate`); the rule and its inputs go into
    ``model.training["calibration"]``.  All the data, because the 1-per-hour
-   tail needs every excursion it can get: with 20 min of training driving the
-   held-out 4 min gave 9-24 false alarms per hour on new drives, all 20 min
-   none in 1.4 h; the residuals of the 141-weight MLP on its own training rows
-   are no smaller than on held-out rows (docs/performance.md).
+   tail needs every excursion it can get, and the residuals of the 141-weight
+   MLP on its own training rows are no smaller than on held-out rows
+   (docs/results.md, "Evidence moved out of the code"; docs/performance.md).
 
 Settings come from a profile (:mod:`vids.pipeline.profiles`: ``"paper"``, the
 default, or ``"robust"``) with the keywords given to :func:`train` on top.

@@ -121,7 +121,7 @@ def drive_setup(scenario="mixed", duration: float = 120.0, seed: int = 0, rate_h
 
 def simulate(scenario: str = "mixed", duration: float = 120.0, seed: int = 0, attack=None, rate_hz: float = 20.0,
              vehicle: VehicleParams | str | None = None, sensors: SensorParams | None = None) -> pd.DataFrame:
-    """Simulate one drive and return its trace (DESIGN.md schema plus ground truth).
+    """Simulate one drive and return its trace (docs/design.md schema plus ground truth).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Traces: one drive, one table (DESIGN.md, "Trace")."""
+"""Traces: one drive, one table (docs/design.md, "Trace")."""
 
 from vids.trace.io import atomic_path, atomic_write, read_table, read_trace, require_file, write_table, write_trace
 from vids.trace.schema import (

@@ -123,7 +123,7 @@ def read_trace(path: str | os.PathLike) -> pd.DataFrame:
     """Read and validate a trace (CSV with header, or Parquet).
 
     Raises :class:`vids.errors.InputError` naming file, column and row on any
-    violation of the schema in DESIGN.md.
+    violation of the schema in docs/design.md.
     """
     table, rows = _read_table(path)
     if _kind(Path(path)) == "parquet":

@@ -1,4 +1,4 @@
-"""The trace schema of DESIGN.md and its validation.
+"""The trace schema of docs/design.md and its validation.
 
 A trace is one drive as a :class:`pandas.DataFrame`, one row per sample, SI units.
 :func:`validate_trace` checks a table against the schema and raises
