@@ -116,8 +116,3 @@ def find_car(name: str) -> CarSpec:
     near = difflib.get_close_matches(key, list(CARS), n=3, cutoff=0.6)
     hint = f" (did you mean {' or '.join(near)}?)" if near else ""
     raise VidsError(f"unknown car {name!r}{hint}; see vids ingest-can --help")
-
-
-def car_help() -> str:
-    """One line naming every built-in car (for ``--help``)."""
-    return ", ".join(CARS)

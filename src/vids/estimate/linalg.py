@@ -71,13 +71,6 @@ def solve_lower_vec(L, b, x):
 
 
 @njit(cache=True)
-def solve_spd(S, B, X, L, T):
-    """Solve ``S X = B`` for SPD ``S`` by (guarded) Cholesky; ``L``, ``T`` m x m scratch."""
-    guarded_cholesky(S, L, T)
-    solve_lower_mat(L, B, X)
-
-
-@njit(cache=True)
 def condition_covariance(P, floor, ceiling, d):
     """Symmetrise ``P`` in place and keep its diagonal within ``[floor, ceiling]``.
 

@@ -295,14 +295,3 @@ class Normaliser:
     def untarget(self, z: np.ndarray) -> np.ndarray:
         return z * self.target_scale + self.target_mean
 
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        return {
-            "input_mean": self.input_mean, "input_scale": self.input_scale,
-            "target_norm": np.array([self.target_mean, self.target_scale]),
-            "input_low": self.input_low, "input_high": self.input_high,
-        }
-
-    @classmethod
-    def from_arrays(cls, a) -> "Normaliser":
-        return cls(a["input_mean"], a["input_scale"], float(a["target_norm"][0]), float(a["target_norm"][1]),
-                   a["input_low"], a["input_high"])

@@ -37,8 +37,6 @@ from vids.model.mlp import mlp_forward
 from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel, yaw_transition
 
-NORM_SIZE = 22
-
 
 class Dynamics(Protocol):
     """A one-step model of the state ``[speed, yaw_rate, accel]``."""
