@@ -136,3 +136,18 @@ def test_blocked_command_test_sees_a_blocked_pedal_and_nothing_where_the_command
     assert max(g) == 0.0
     # below the smallest speed no evidence counts
     assert blocked_update(st, cfg, np.full(3, 100.0), 1.0) == (0.0, False)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-50.0, 1e6), min_size=1, max_size=40))
+def test_no_sample_adds_more_than_the_bounded_likelihood_ratio(ratios):
+    from vids.detect.blocked import DRIFT, MAX_LLR, STATE_SIZE, blocked_config, blocked_update
+
+    state = np.zeros(STATE_SIZE)
+    state[3] = 1e9
+    cfg = blocked_config(threshold=np.inf)  # the statistic alone: no alarm, no restart
+    before = 0.0
+    for r in ratios:
+        g, _ = blocked_update(state, cfg, np.full(3, r), 10.0)
+        assert g - before <= MAX_LLR - DRIFT + 1e-9
+        before = g
