@@ -104,8 +104,12 @@ def test_standing_with_the_brake_held_pauses_the_tests_and_a_creeping_car_resume
     assert v.loc[standing, "alarm"].sum() == 0
     moving = (tr["speed"].to_numpy() > 0.3) & ~creep
     assert not stopping[moving].any()
-    rolling = creep & (t > 41.0)  # moving against the logged brake: every test is back
-    assert not stopping[rolling].any() and np.isfinite(v.loc[rolling, "r_response"]).all()
+    rolling = creep & (t > 41.0)  # moving against the logged brake: the window and Page tests are back
+    assert not stopping[rolling].any()
+    # the command-response test pauses in the last metres of any stop, and is back past STOP_SPEED
+    past = creep & (tr["speed"].to_numpy() > 1.2)
+    assert np.isfinite(v.loc[past, "r_response"]).all()
+    assert np.isnan(v.loc[creep & (tr["speed"].to_numpy() < 0.8) & (t > 41.0), "r_response"]).all()
     mon = robust.monitor()
     stream = [mon.step(r) for r in tr.to_dict("records")]
     assert [s.alarm for s in stream] == v["alarm"].astype(bool).tolist()

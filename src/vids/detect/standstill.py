@@ -25,7 +25,13 @@ does not follow a reading its gate rejects, and the stuck-reading and step tests
 the reading itself.  A logged brake that slows the car is in command, and the tests go on
 until the car stands: standing, the accelerometer reads the slope (:math:`g \sin\theta`, which a
 moving car's accelerometer does not feel), which no command explains, and on a 3 % slope the response
-test raised an alarm at every stop (docs/results.md, "Round 5").  A blocked brake lets the car roll or
+test raised an alarm at every stop (docs/results.md, "Round 5").  The command-response test alone also
+pauses in the last metres of a braked stop (the rule with :math:`B = 0`: accelerator released, filter
+speed below :data:`STOP_SPEED`): there the regeneration fades, the friction brake grabs and the speed
+is clamped at 0: on a small electric car that brakes to every stop, the car slowed 0.5-0.9 m/s^2 more
+than the model predicted, and the test alarmed (docs/results.md, "Round 7").  A blocked brake that lets
+the car creep is then seen by that test once the car passes :data:`STOP_SPEED`, by the others from
+:data:`STAND_SPEED`.  A blocked brake lets the car roll or
 creep, and the tests resume as soon as it moves (:data:`STAND_SPEED`).  What is given up: a blocked or zeroed
 accelerator at a standstill is seen by the command-response test (the pedal is then
 pressed, so the rule does not hold); an accelerometer bias that begins while the car

@@ -245,9 +245,11 @@ class Monitor:
             if self._response_column is not None:  # the response model runs on the drivetrain's torque
                 tq = g(self._response_column, _NAN)
                 a, b = (_NAN if tq is None else float(tq)), 0.0
+            pause = stopped if self._response_column is not None else abstain
+            # and in the last metres of any stop, braked or not (as in batch: vids.detect.standstill)
+            pause = pause or (self._stop_speed > 0.0 and stopping(values[0], 0.0, o[K.O_X], self._stop_speed))
             res = self._response.step(a, b, values[2], o[K.O_X], values[5],
-                                      _NAN if gear is None else float(gear), restart,
-                                      stopped if self._response_column is not None else abstain)
+                                      _NAN if gear is None else float(gear), restart, pause)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             e_response, z_response = float(res[0]), float(res[2])

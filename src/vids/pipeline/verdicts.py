@@ -58,8 +58,14 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         table.insert(at + 1, "page_alarm", hit.astype(np.int8))
         table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     # a model driven by the motor torque sees the cruise control's torque: it pauses at stops only
-    res = response_test(model, table, trace, out, method, "response",
-                        stop if model.response_column is not None else abstain)
+    pause = stop if model.response_column is not None else abstain
+    if stop is not None:  # and in the last metres of any stop, braked or not (vids.detect.standstill)
+        from vids.detect.standstill import stopping_mask
+
+        last = stopping_mask(trace["throttle"].to_numpy(dtype=np.float64), np.zeros(len(trace)), out[:, K.O_X],
+                             model.stop_speed)
+        pause = last if pause is None else (pause | last)
+    res = response_test(model, table, trace, out, method, "response", pause)
     e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     lateral = response_test(model, table, trace, out, method, "lateral")
     step = step_alarms(model, trace, out, method)
