@@ -329,15 +329,18 @@ class Model:
         r = self.response
         return None if r is None or r.command == "pedals" else r.command
 
-    def stopping(self, trace: pd.DataFrame, speed: np.ndarray, method: str = DEFAULT_METHOD):
+    def stopping(self, trace: pd.DataFrame, speed: np.ndarray, method: str = DEFAULT_METHOD,
+                 braked: bool = True):
         """The coming-to-a-stop mask (:mod:`vids.detect.standstill`) at the filter's ``speed`` for ``method``
-        (learned estimator only), or None (off)."""
+        (learned estimator only), or None (off); ``braked=False``: whatever the brake (the last metres of
+        any stop, where the command-response test pauses)."""
         if method != "ukf-mlp" or not self.stop_speed > 0.0:
             return None
         from vids.detect.standstill import stopping_mask
 
-        return stopping_mask(trace["throttle"].to_numpy(dtype=np.float64), trace["brake"].to_numpy(dtype=np.float64),
-                             speed, self.stop_speed)
+        throttle = trace["throttle"].to_numpy(dtype=np.float64)
+        brake = trace["brake"].to_numpy(dtype=np.float64) if braked else np.zeros(len(trace))
+        return stopping_mask(throttle, brake, speed, self.stop_speed)
 
     def unseen_brake_for(self, method: str = DEFAULT_METHOD) -> bool:
         """Whether the unseen-brake rule (:mod:`vids.detect.unseen_brake`) applies for ``method``: on, the

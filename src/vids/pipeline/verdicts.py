@@ -59,11 +59,8 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     # a model driven by the motor torque sees the cruise control's torque: it pauses at stops only
     pause = stop if model.response_column is not None else abstain
-    if stop is not None:  # and in the last metres of any stop, braked or not (vids.detect.standstill)
-        from vids.detect.standstill import stopping_mask
-
-        last = stopping_mask(trace["throttle"].to_numpy(dtype=np.float64), np.zeros(len(trace)), out[:, K.O_X],
-                             model.stop_speed)
+    last = model.stopping(trace, out[:, K.O_X], method, braked=False)  # the last metres of any stop
+    if last is not None:
         pause = last if pause is None else (pause | last)
     res = response_test(model, table, trace, out, method, "response", pause)
     e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
