@@ -23,6 +23,32 @@ def test_rule_order():
                                       False)) == "throttle+brake"
 
 
+def _broken_kinematics_blame(offset_in_speed, offset_in_accel, e, z):
+    """The blame of an alarmed sample whose speed change and accelerometer disagree (the speed reading gains
+    ``offset_in_speed`` m/s over the 1 s window, the accelerometer reads ``offset_in_accel`` too much), with the
+    command-response residual ``e`` at ``z`` sigmas."""
+    ring, st = np.zeros((21, 2)), np.zeros(STATE_SIZE)
+    for k in range(40):  # steady 1 m/s^2 at 10 m/s and up: consistent, the offset learns 0
+        suspect_step(ring, st, False, 0, 10.0 + 0.05 * k, 1.0, 0.0, 0.0, 0.0, np.nan, np.nan, 0.05, 20, 0.2, k == 0)
+    code = 0
+    for k in range(40, 61):  # the speed is off by a growing amount, or the accelerometer by a constant one
+        speed = 10.0 + 0.05 * k + offset_in_speed * (k - 40) / 20
+        code = suspect_step(ring, st, True, 0, speed, 1.0 + offset_in_accel, 0.0, 0.0, 0.0, abs(e / z), z, 0.05,
+                            20, 0.2, False)
+    return code
+
+
+def test_broken_kinematics_blame_the_reading_that_the_command_residual_points_at():
+    # an accelerometer reading 0.8 too much: the commands explain 0.8 less, at 2 sigmas (below the 3-sigma rule)
+    assert _broken_kinematics_blame(0.0, 0.8, 0.8, 2.0) == ACCEL
+    # a speed reading that gains 0.8 m/s in a second: the accelerometer agrees with the commands
+    assert _broken_kinematics_blame(0.8, 0.0, 0.1, 0.25) == SPEED
+    # the residual points the other way: it does not explain the break, the speed is blamed
+    assert _broken_kinematics_blame(0.0, 0.8, -0.8, -2.0) == SPEED
+    # beyond 3 sigmas the accelerometer is blamed whatever the direction, as before
+    assert _broken_kinematics_blame(0.8, 0.0, -1.5, -3.5) == ACCEL
+
+
 @pytest.mark.parametrize("attack,channels", [({"sensor_attack": ("speed",)}, {"speed"}),
                                              ({"actuator_attack": ("throttle", "brake")}, {"throttle", "brake"})])
 def test_suspect_names_the_attacked_channel_and_streams_as_batch(attack, channels):

@@ -19,7 +19,10 @@ say which reading departs from the prediction; the innovation gate's verdict
 
 Rule, on each alarmed sample: readings the gate left out -> those readings; else
 kinematics broken -> the accelerometer when it also disagrees with the commands (the
-command-response residual beyond :data:`RESPONSE_LIMIT`), else the speed (without that
+command-response residual :math:`e` beyond :data:`RESPONSE_LIMIT` sigmas, or beyond :data:`AGREE_Z`
+and pointing at the break: :math:`|e + \kappa_k - b| <` :data:`AGREE_SHARE` :math:`|\kappa_k - b|`, since
+an accelerometer that reads ``d`` too much leaves :math:`e = d` and :math:`\kappa - b = -d`, while a
+speed reading that is off leaves :math:`e` alone), else the speed (without that
 test: the reading with the larger normalised innovation), or the yaw rate when its innovation alone is large; else -> the commands
 (``throttle+brake``: the car moved as its sensors say, but not as it was told).
 Not alarmed: empty.
@@ -53,6 +56,11 @@ MIN_LIMIT = 0.2
 INNOVATION_LIMIT = 4.0
 #: normalised command-response residual beyond which the accelerometer disagrees with the commands
 RESPONSE_LIMIT = 3.0
+#: ... or beyond this many and it explains the broken kinematics (:math:`|e + \\kappa| <` this share of
+#: :math:`|\\kappa|`): an accelerometer off by ``d`` reads ``d`` more than the commands give, and the speed's
+#: change ``d`` less than it reads; a speed reading that is off leaves the command residual alone
+AGREE_Z = 1.0
+AGREE_SHARE = 0.5
 #: state: offset b, samples seen, initialised, samples since the kinematic test's evidence
 STATE_SIZE = 4
 #: below this speed (m/s) wheel-speed sensors stop measuring: no kinematic evidence
@@ -145,10 +153,11 @@ def kinematic_step(ring, st, speed, accel, dt, window, limit):
 
 
 @njit(cache=True)
-def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_accel, e_response, z_response, dt, window,
+def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_accel, s_response, z_response, dt, window,
                  limit, reset, kin_threshold=np.inf):
     """The suspect bitmask of one sample (rule in the module docstring); ``ny_*`` normalised innovations,
-    ``z_response`` the command-response test's normalised residual (NaN without that test).
+    ``z_response`` the command-response test's normalised residual and ``s_response`` its scale (NaN without
+    that test).
 
     The kinematic test: ``|kappa - b| > kin_threshold`` is an alarm of its own (bit :data:`KINEMATIC`
     in the returned value, above the channel bits); it lasts while the evidence does."""
@@ -167,17 +176,22 @@ def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_acce
         alarm = True
     if not alarm:
         return 0
-    return kin | _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, limit)
+    return kin | _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit)
 
 
 @njit(cache=True)
-def _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, limit):
+def _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit):
     if gated != 0:
         return gated
     broken = np.isfinite(dev) and abs(dev) > limit
     if broken:
         if np.isfinite(z_response):  # the commands explain the speed, or they explain the accelerometer
-            return ACCEL if abs(z_response) > RESPONSE_LIMIT else SPEED
+            if abs(z_response) > RESPONSE_LIMIT:
+                return ACCEL
+            e = z_response * s_response  # an accelerometer off by d: e = d and kappa = -d; a speed off: e ~ 0
+            if abs(z_response) > AGREE_Z and abs(e + dev) < AGREE_SHARE * abs(dev):
+                return ACCEL
+            return SPEED
         s = ny_speed if np.isfinite(ny_speed) else 0.0
         a = ny_accel if np.isfinite(ny_accel) else 0.0
         return SPEED if s >= a else ACCEL
@@ -188,12 +202,12 @@ def _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, limit):
 
 
 @njit(cache=True)
-def suspect_run(ring, st, alarm, gated, speed, accel, ny, e_response, z_response, resets, dt, window, limit,
+def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response, resets, dt, window, limit,
                 kin_threshold, out):
     """:func:`suspect_step` over whole arrays into ``out`` (int64 bitmasks)."""
     for k in range(alarm.shape[0]):
         out[k] = suspect_step(ring, st, alarm[k], gated[k], speed[k], accel[k], ny[k, 0], ny[k, 1], ny[k, 2],
-                              e_response[k], z_response[k], dt, window, limit, resets[k], kin_threshold)
+                              s_response[k], z_response[k], dt, window, limit, resets[k], kin_threshold)
 
 
 @njit(cache=True)

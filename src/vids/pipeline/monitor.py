@@ -238,7 +238,7 @@ class Monitor:
                 page = 0.0  # abstains (as in batch): no statistic, no alarm
             alarm = alarm or page > self._page_h
         response = 0.0
-        e_response = z_response = _NAN
+        s_response = z_response = _NAN
         if self._response is not None:
             gear = g("gear", _NAN)
             a, b = values[0], values[1]
@@ -252,7 +252,7 @@ class Monitor:
                                       _NAN if gear is None else float(gear), restart, pause)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
-            e_response, z_response = float(res[0]), float(res[2])
+            s_response, z_response = float(res[1]), float(res[2])
         if self._step is not None:
             w, limit, h, hold = self._step
             if step_step(self._step_ring, self._step_state, values[3], values[5], self.model.sample_interval, w,
@@ -260,7 +260,7 @@ class Monitor:
                 alarm = True
         ny = [abs(o[K.O_R + i]) / math.sqrt(o[K.O_S + i]) if o[K.O_S + i] > 0 else _NAN for i in range(3)]
         code = suspect_step(self._iso_ring, self._iso_state, bool(alarm), int(o[K.O_GATED]), values[3], values[5],
-                            ny[0], ny[1], ny[2], e_response, z_response, self.model.sample_interval, self._iso_window, self._iso_limit,
+                            ny[0], ny[1], ny[2], s_response, z_response, self.model.sample_interval, self._iso_window, self._iso_limit,
                             o[K.O_RESET] != 0.0, self._kin_h)
         if self._lateral is not None:
             lat = self._lateral.step(values[2], values[2] * values[3], values[2], o[K.O_X], values[4], _NAN,

@@ -63,13 +63,13 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     if last is not None:
         pause = last if pause is None else (pause | last)
     res = response_test(model, table, trace, out, method, "response", pause)
-    e_response, z_response = (res[:, 0], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
+    s_response, z_response = (res[:, 1], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     lateral = response_test(model, table, trace, out, method, "lateral")
     step = step_alarms(model, trace, out, method)
     if step is not None:
         table["step_alarm"] = step.astype(np.int8)
         table["alarm"] = (table["alarm"].to_numpy() | step).astype(np.int8)
-    codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), e_response, z_response, method)
+    codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), s_response, z_response, method)
     if lateral is not None:
         codes = lateral_codes(codes, lateral[:, 4] != 0.0)
     if np.isfinite(model.kinematic_for(method)):
@@ -133,7 +133,7 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
     return res
 
 
-def suspect_codes(model, trace: pd.DataFrame, out: np.ndarray, alarm: np.ndarray, e_response: np.ndarray,
+def suspect_codes(model, trace: pd.DataFrame, out: np.ndarray, alarm: np.ndarray, s_response: np.ndarray,
                   z_response: np.ndarray, method: str = DEFAULT_METHOD) -> np.ndarray:
     """Suspect bitmasks (:mod:`vids.detect.isolate`, with the kinematic test's bit) of kernel outputs and
     the other tests' alarms."""
@@ -146,7 +146,7 @@ def suspect_codes(model, trace: pd.DataFrame, out: np.ndarray, alarm: np.ndarray
     suspect_run(np.zeros((window + 1, 2)), np.zeros(STATE_SIZE), np.ascontiguousarray(alarm != 0),
                 np.ascontiguousarray(out[:, K.O_GATED].astype(np.int64)),
                 trace["speed"].to_numpy(dtype=np.float64), trace["accel"].to_numpy(dtype=np.float64),
-                np.ascontiguousarray(ny), np.ascontiguousarray(e_response, dtype=np.float64),
+                np.ascontiguousarray(ny), np.ascontiguousarray(s_response, dtype=np.float64),
                 np.ascontiguousarray(z_response, dtype=np.float64),
                 np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
                 model.sample_interval, window, limit, model.kinematic_for(method), codes)
