@@ -116,6 +116,29 @@ def test_standing_with_the_brake_held_pauses_the_tests_and_a_creeping_car_resume
     assert [s.response for s in stream] == v["response"].tolist()
 
 
+def test_the_response_test_pauses_when_the_wheels_read_a_stop_that_the_filter_does_not_yet_believe(robust):
+    """The last metres of a stop as real i3 drives log them: the wheels read 0.9 -> 0.05 m/s while the body
+    pitches back and the accelerometer reads +1.8 m/s^2, which keeps the filter's speed up."""
+    tr = drive(40.0, seed=39)
+    t = tr["t"].to_numpy()
+    stop = (t >= 25.0) & (t < 26.0)
+    rest = t >= 26.0
+    v0 = float(tr.loc[np.flatnonzero(stop)[0], "speed"])
+    tr.loc[stop | rest, ["throttle", "brake", "steer", "yaw_rate"]] = 0.0
+    tr.loc[stop, "speed"] = np.minimum(v0, 0.9) * (26.0 - t[stop])
+    tr.loc[stop, "accel"] = 1.8
+    tr.loc[rest, ["speed", "accel"]] = 0.0
+    v = robust.detect(tr)
+    wheels_stopping = stop & (tr["speed"].to_numpy() < 0.85)
+    assert np.isnan(v.loc[wheels_stopping, "r_response"]).all()
+    assert v.loc[stop | rest, "response_alarm"].sum() == 0
+    filtered = np.full(len(tr), 2.0)  # a filter speed over the stop speed throughout
+    last = robust.last_metres(tr, filtered)
+    assert last[wheels_stopping].all() and not last[t < 25.0][tr.loc[t < 25.0, "throttle"] > 0.05].any()
+    mon = robust.monitor()
+    assert [mon.step(r).response for r in tr.to_dict("records")] == v["response"].tolist()
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.floats(-50.0, 50.0), min_size=1, max_size=1), st.integers(0, 2**31 - 1))
 def test_the_response_prediction_never_leaves_the_training_range(scale, seed):

@@ -342,6 +342,16 @@ class Model:
         brake = trace["brake"].to_numpy(dtype=np.float64) if braked else np.zeros(len(trace))
         return stopping_mask(throttle, brake, speed, self.stop_speed)
 
+    def last_metres(self, trace: pd.DataFrame, speed: np.ndarray, method: str = DEFAULT_METHOD):
+        """The last metres of any stop, braked or not (the accelerator released, below the stop speed), where
+        the command-response test pauses: :meth:`stopping` at the filter's ``speed`` or the speed reading,
+        whichever is lower.  At a stop a car pitches back and its accelerometer reads up to 1.8 m/s^2
+        (real i3 drives, docs/results.md "Round 8"); the filter, which integrates that reading, keeps its
+        speed above the stop speed while the wheels read 0.3 m/s.  A zeroed speed reading pauses the test
+        only with the accelerator released, and is seen by the tests on the readings."""
+        return self.stopping(trace, np.fmin(speed, trace["speed"].to_numpy(dtype=np.float64)), method,
+                             braked=False)
+
     def unseen_brake_for(self, method: str = DEFAULT_METHOD) -> bool:
         """Whether the unseen-brake rule (:mod:`vids.detect.unseen_brake`) applies for ``method``: on, the
         learned estimator, and a model trained without a brake channel."""

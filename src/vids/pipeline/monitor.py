@@ -246,8 +246,10 @@ class Monitor:
                 tq = g(self._response_column, _NAN)
                 a, b = (_NAN if tq is None else float(tq)), 0.0
             pause = stopped if self._response_column is not None else abstain
-            # and in the last metres of any stop, braked or not (as in batch: vids.detect.standstill)
-            pause = pause or (self._stop_speed > 0.0 and stopping(values[0], 0.0, o[K.O_X], self._stop_speed))
+            # and in the last metres of any stop, braked or not, at the filter's speed or the reading's,
+            # whichever is lower (as in batch: vids.pipeline.model.Model.last_metres)
+            pause = pause or (self._stop_speed > 0.0 and stopping(values[0], 0.0, _lower(o[K.O_X], values[3]),
+                                                                  self._stop_speed))
             res = self._response.step(a, b, values[2], o[K.O_X], values[5],
                                       _NAN if gear is None else float(gear), restart, pause)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
@@ -297,3 +299,9 @@ def _toy_model():
     fit = MethodFit(np.diag([1e-3, 1e-5, 1e-2]), np.diag([1e-3, 1e-5, 1e-3]), np.diag([1e-3, 1e-5, 1e-3]), 5.0)
     return Model(0.05, 1, np.zeros(n_params(20)), 20, nz, YawModel(0.8, 0.05, 0.0), PhysicsModel(3.0, 6.0, 0.2),
                  {"ukf-mlp": fit, "kf-physics": fit})
+
+
+def _lower(filtered: float, reading: float) -> float:
+    """The lower of the filter's speed and the reading (the filter's where the reading is missing), as
+    :func:`numpy.fmin` does over arrays in batch."""
+    return filtered if not reading == reading else min(filtered, reading)

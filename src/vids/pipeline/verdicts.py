@@ -59,7 +59,7 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     # a model driven by the motor torque sees the cruise control's torque: it pauses at stops only
     pause = stop if model.response_column is not None else abstain
-    last = model.stopping(trace, out[:, K.O_X], method, braked=False)  # the last metres of any stop
+    last = model.last_metres(trace, out[:, K.O_X], method)  # the last metres of any stop
     if last is not None:
         pause = last if pause is None else (pause | last)
     res = response_test(model, table, trace, out, method, "response", pause)
