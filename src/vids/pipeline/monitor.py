@@ -304,4 +304,6 @@ def _toy_model():
 def _lower(filtered: float, reading: float) -> float:
     """The lower of the filter's speed and the reading (the filter's where the reading is missing), as
     :func:`numpy.fmin` does over arrays in batch."""
-    return filtered if not reading == reading else min(filtered, reading)
+    if math.isnan(reading):
+        return filtered
+    return reading if math.isnan(filtered) else min(filtered, reading)
