@@ -347,7 +347,7 @@ class Model:
         the command-response test pauses: :meth:`stopping` at the filter's ``speed`` or the speed reading,
         whichever is lower.  At a stop a car pitches back and its accelerometer reads up to 1.8 m/s^2
         (real i3 drives, docs/results.md "Round 8"); the filter, which integrates that reading, keeps its
-        speed above the stop speed while the wheels read 0.3 m/s.  A zeroed speed reading pauses the test
+        speed above the stop speed while the wheels read 0.7 m/s and less.  A zeroed speed reading pauses the test
         only with the accelerator released, and is seen by the tests on the readings."""
         return self.stopping(trace, np.fmin(speed, trace["speed"].to_numpy(dtype=np.float64)), method,
                              braked=False)
