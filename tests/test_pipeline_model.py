@@ -84,6 +84,21 @@ def test_the_baseline_never_adapts():
     assert np.array_equal(mon.weights, model.theta)
 
 
+def test_the_kernel_config_is_packed_from_named_fields_each_of_its_declared_size():
+    """Every slot of the config array comes from a named field: one left out, unknown or mis-sized fails."""
+    model = trained_model()
+    cfg, _ = model.kernel_config()
+    fields = {name: cfg[K.CFG[name]:K.CFG[name] + size] for name, size in K.CFG_FIELDS}
+    assert np.array_equal(K.pack_cfg(**fields), cfg)
+    assert K.CFG_SIZE == sum(size for _, size in K.CFG_FIELDS) == len(cfg)
+    with pytest.raises(ValueError, match="missing fields t2"):
+        K.pack_cfg(**{k: v for k, v in fields.items() if k != "t2"})
+    with pytest.raises(ValueError, match="unknown fields gain"):
+        K.pack_cfg(**fields, gain=1.0)
+    with pytest.raises(ValueError, match="field norm has 21 values, the kernel takes 22"):
+        K.pack_cfg(**{**fields, "norm": fields["norm"][:-1]})
+
+
 def test_save_load_round_trip(tmp_path):
     model = trained_model()
     path = tmp_path / "m.vids"

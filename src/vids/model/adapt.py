@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from vids.model.mlp import adam_update_corrected, mlp_accumulate_grad
-from vids.model.transition import normalise_inputs
+from vids.model.transition import NORM_TARGET, normalise_inputs
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, no
     for p in range(P):
         g[p] = 0.0
     normalise_inputs(past_inputs, norm, z)
-    target = (accel_now - norm[20]) / norm[21]
+    target = (accel_now - norm[NORM_TARGET]) / norm[NORM_TARGET + 1]
     mlp_accumulate_grad(theta, hidden, z, target, 1.0, g, pre)
     gn = 0.0
     for p in range(g.shape[0]):

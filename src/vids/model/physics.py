@@ -73,7 +73,3 @@ class PhysicsModel:
 
     def to_array(self) -> np.ndarray:
         return np.array([self.throttle_gain, self.brake_gain, self.resistance_accel, self.travel_resistance])
-
-    @classmethod
-    def from_array(cls, a) -> "PhysicsModel":
-        return cls(float(a[0]), float(a[1]), float(a[2]), float(a[3]))

@@ -20,7 +20,7 @@ Physics (KF baseline): :math:`v' = v + \\Delta t a`, :math:`r' = r`,
 :math:`a' = k_T T - k_B B - r_{travel}/M` (:mod:`vids.model.physics`).
 
 Kernel arrays: ``norm`` = input mean (5), scale (5), low (5), high (5), target
-mean, target scale (22 numbers, :meth:`Normaliser` order); ``yaw`` = alpha,
+mean, target scale (:data:`NORM_SIZE` = 4 x 5 + 2 numbers at the offsets ``NORM_*``, :meth:`Normaliser` order); ``yaw`` = alpha,
 gain, understeer.
 """
 
@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from vids.model.features import Normaliser, unified_pedal
-from vids.model.mlp import mlp_forward
+from vids.model.mlp import N_IN, mlp_forward
 from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel, yaw_transition
 
@@ -46,6 +46,12 @@ class Dynamics(Protocol):
         ...
 
 
+#: offsets in the ``norm`` kernel array: input mean, scale, low, high (``N_IN`` each), then the target's
+#: mean and scale
+NORM_MEAN, NORM_SCALE, NORM_LOW, NORM_HIGH, NORM_TARGET = 0, N_IN, 2 * N_IN, 3 * N_IN, 4 * N_IN
+NORM_SIZE = 4 * N_IN + 2
+
+
 def norm_array(nz: Normaliser) -> np.ndarray:
     """The ``norm`` kernel array of a :class:`Normaliser`."""
     return np.concatenate([nz.input_mean, nz.input_scale, nz.input_low, nz.input_high,
@@ -55,13 +61,13 @@ def norm_array(nz: Normaliser) -> np.ndarray:
 @njit(cache=True)
 def _clamp_norm(f, norm, i):
     """Input ``i`` clamped to the training envelope and z-scored."""
-    lo = norm[10 + i]
-    hi = norm[15 + i]
+    lo = norm[NORM_LOW + i]
+    hi = norm[NORM_HIGH + i]
     if f < lo:
         f = lo
     elif f > hi:
         f = hi
-    return (f - norm[i]) / norm[5 + i]
+    return (f - norm[NORM_MEAN + i]) / norm[NORM_SCALE + i]
 
 
 @njit(cache=True)
@@ -75,7 +81,7 @@ def normalise_inputs(feats, norm, z):
 def mlp_accel(theta, hidden, norm, feats, z):
     """The MLP's acceleration (m/s^2) for raw inputs ``feats``; ``z`` is scratch (length 5)."""
     normalise_inputs(feats, norm, z)
-    return mlp_forward(theta, hidden, z) * norm[21] + norm[20]
+    return mlp_forward(theta, hidden, z) * norm[NORM_TARGET + 1] + norm[NORM_TARGET]
 
 
 @njit(cache=True)
@@ -123,7 +129,7 @@ def learned_transition_points(sig, sig_f, pedal, steer, theta, hidden, norm, yaw
         for j in range(hidden):
             h = base[j] + theta[j * 5 + 2] * z2 + theta[j * 5 + 3] * z3 + theta[j * 5 + 4] * z4
             out += theta[o2 + j] * max(h, 0.0)
-        a_lead = out * norm[21] + norm[20]
+        a_lead = out * norm[NORM_TARGET + 1] + norm[NORM_TARGET]
         sig_f[k, 0] = v + dt * a
         sig_f[k, 1] = yaw_transition(r, v, steer, yaw[0], yaw[1], yaw[2])
         sig_f[k, 2] = a + (a_lead - a) / lead

@@ -82,10 +82,6 @@ class YawModel:
     def to_array(self) -> np.ndarray:
         return np.array([self.alpha, self.gain, self.understeer])
 
-    @classmethod
-    def from_array(cls, a) -> "YawModel":
-        return cls(float(a[0]), float(a[1]), float(a[2]))
-
 
 def _fit_at(k, v, s, r, rn) -> tuple[float, float, float]:
     """(sse, alpha, gain) of the least-squares fit at understeer ``k``."""

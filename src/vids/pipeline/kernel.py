@@ -58,7 +58,7 @@ from vids.estimate.linalg import condition_covariance
 from vids.estimate.sigma import sigma_points, unscented_transform
 from vids.estimate.ukf import N_MATS, N_VEC, identity_update
 from vids.model.adapt import adapt_step
-from vids.model.transition import learned_transition_points, physics_matrices
+from vids.model.transition import NORM_SIZE, learned_transition_points, physics_matrices
 
 
 def _layout(fields):
@@ -70,14 +70,48 @@ def _layout(fields):
 
 
 UKF_MLP, KF_PHYSICS = 0, 1
+#: sigma points of the 3-dimensional state (2 n + 1)
+N_SIGMA = 7
 
-CFG, CFG_SIZE = _layout((
+#: the kernel's config fields, ``(name, size)`` in array order: the one declaration that
+#: :func:`pack_cfg` and the ``C_*`` offsets follow
+CFG_FIELDS = (
     ("method", 1), ("dt", 1), ("lead", 1), ("hidden", 1), ("max_gap", 1),
-    ("lam", 1), ("Wm", 7), ("Wc", 7), ("norm", 22), ("yaw", 3), ("phys", 3),
-    ("w", 12), ("t1", 1), ("t2", 1),
+    ("lam", 1), ("Wm", N_SIGMA), ("Wc", N_SIGMA), ("norm", NORM_SIZE), ("yaw", 3), ("phys", 3),
+    ("w", 3 + 9), ("t1", 1), ("t2", 1),
     ("adapt", 1), ("lr", 1), ("s_rate", 1), ("grad_clip", 1), ("beta1", 1), ("beta2", 1), ("eps", 1),
     ("p_floor", 1), ("p_ceiling", 1), ("limit", 3), ("gate", 3), ("gate_release", 3),
-))
+)
+CFG, CFG_SIZE = _layout(CFG_FIELDS)
+_CFG_SIZES = dict(CFG_FIELDS)
+
+
+def pack_cfg(**fields) -> np.ndarray:
+    """The config array of :func:`step` from every field of :data:`CFG_FIELDS`, by name.
+
+    A field left out, one the kernel does not know, or one of the wrong size is a ``ValueError``
+    naming it, so that no slot is silently left at 0.
+
+    >>> pack_cfg(method=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: kernel config: missing fields dt, lead, hidden, max_gap, lam, Wm, Wc, norm, yaw, phys, w, t1, t2, adapt, lr, s_rate, grad_clip, beta1, beta2, eps, p_floor, p_ceiling, limit, gate, gate_release
+    """
+    unknown = sorted(set(fields) - set(_CFG_SIZES))
+    if unknown:
+        raise ValueError(f"kernel config: unknown fields {', '.join(unknown)}")
+    missing = [name for name, _ in CFG_FIELDS if name not in fields]
+    if missing:
+        raise ValueError(f"kernel config: missing fields {', '.join(missing)}")
+    cfg = np.zeros(CFG_SIZE)
+    for name, size in CFG_FIELDS:
+        value = np.asarray(fields[name], dtype=np.float64).ravel()
+        if value.size != size:
+            raise ValueError(f"kernel config: field {name} has {value.size} values, the kernel takes {size}")
+        cfg[CFG[name]:CFG[name] + size] = value
+    return cfg
+
+
 C_METHOD, C_DT, C_LEAD, C_HIDDEN, C_MAXGAP = CFG["method"], CFG["dt"], CFG["lead"], CFG["hidden"], CFG["max_gap"]
 C_LAM, C_WM, C_WC, C_NORM, C_YAW, C_PHYS = CFG["lam"], CFG["Wm"], CFG["Wc"], CFG["norm"], CFG["yaw"], CFG["phys"]
 C_W, C_T1, C_T2 = CFG["w"], CFG["t1"], CFG["t2"]
@@ -104,10 +138,19 @@ O_ALARM, O_S1, O_S2, O_R, O_NIS = OUT["alarm"], OUT["s1"], OUT["s2"], OUT["r"], 
 O_MISSING, O_RESET, O_BRIDGED, O_LR, O_X, O_S, O_GATED = (OUT["missing"], OUT["reset"], OUT["bridged"], OUT["lr"],
                                                           OUT["x"], OUT["S"], OUT["gated"])
 
-#: scratch: ``work`` floats (step locals; update vectors; then one region that prediction and
-#: adaptation use in turn); ``smat`` 3 x 3 matrices (update, then predict); ``sig`` two sets of
-#: 7 sigma points
-W_STEP, W_UPD, W_SHARED = 0, 32, 32 + N_VEC
+#: scratch: ``work`` floats (the step's named locals below; update vectors; then one region that
+#: prediction and adaptation use in turn); ``smat`` 3 x 3 matrices (update, then predict); ``sig`` two
+#: sets of 7 sigma points
+WORK, W_LOCALS = _layout((
+    ("z", 3), ("mask", 3), ("new_cmd", 3), ("y", 3), ("r", 3), ("dscr", 3), ("umask", 3),
+    ("gate_y", 3), ("gate_S", 3),
+))
+W_Z, W_MASK, W_CMD, W_Y, W_R, W_DSCR = WORK["z"], WORK["mask"], WORK["new_cmd"], WORK["y"], WORK["r"], WORK["dscr"]
+W_UMASK, W_GATE_Y, W_GATE_S = WORK["umask"], WORK["gate_y"], WORK["gate_S"]
+W_UPD = 32
+if W_LOCALS > W_UPD:  # pragma: no cover - a layout error, caught at import
+    raise ImportError(f"kernel scratch: {W_LOCALS} named locals do not fit below the update region at {W_UPD}")
+W_SHARED = W_UPD + N_VEC
 S_UPD, S_PRED, N_SMAT = 0, N_MATS, N_MATS + 5
 
 #: innovation components enter the window clamped to +-R_CLAMP (far beyond any physical residual)
@@ -187,7 +230,7 @@ def _predict(x, P, cmd, cfg, mats, theta, w, smat, sig):
         pedal = (cmd[0] - cmd[1] + 1.0) * 0.5
         steer = cmd[2]
         hidden = int(cfg[C_HIDDEN])
-        norm = cfg[C_NORM:C_NORM + 22]
+        norm = cfg[C_NORM:C_NORM + NORM_SIZE]
         yaw = cfg[C_YAW:C_YAW + 3]
         lead = cfg[C_LEAD]
         sig0 = sig[0]
@@ -218,12 +261,12 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
     out[O_ALARM] = fs[F_ALARM]
     fs[F_STEPS] += 1.0
 
-    z = work[0:3]
-    mask = work[3:6]
-    new_cmd = work[6:9]
-    y = work[9:12]
-    r = work[12:15]
-    dscr = work[15:18]
+    z = work[W_Z:W_Z + 3]
+    mask = work[W_MASK:W_MASK + 3]
+    new_cmd = work[W_CMD:W_CMD + 3]
+    y = work[W_Y:W_Y + 3]
+    r = work[W_R:W_R + 3]
+    dscr = work[W_DSCR:W_DSCR + 3]
     S = smat[N_SMAT - 1]
     z[0] = speed
     z[1] = yaw_rate
@@ -272,9 +315,10 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
         mu = smat[S_UPD:S_PRED]
         umask = mask
         if cfg[C_GATE] > 0.0 or cfg[C_GATE + 1] > 0.0 or cfg[C_GATE + 2] > 0.0:
-            umask = work[18:21]
+            umask = work[W_UMASK:W_UMASK + 3]
             gated = innovation_gate(x, P, z, mask, mats[M_R], cfg[C_GATE:C_GATE + 3], cfg[C_GREL:C_GREL + 3],
-                                    fs[F_GCOUNT:F_GCOUNT + 3], umask, work[21:24], work[24:27])
+                                    fs[F_GCOUNT:F_GCOUNT + 3], umask, work[W_GATE_Y:W_GATE_Y + 3],
+                                    work[W_GATE_S:W_GATE_S + 3])
         # UKF: the identity measurement makes the unscented update exact in closed form
         # (vids.estimate.ukf.identity_update; P - K S K^T as filterpy's UKF); KF: Joseph form
         nis = identity_update(x, P, z, umask, mats[M_R], y, S, mu, wu, cfg[C_METHOD] != UKF_MLP)
@@ -282,8 +326,8 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
         for i in range(3):
             r[i] = 0.0
             if gated >> i & 1:  # gated: the innovation against the prediction, not used in the update
-                y[i] = work[21 + i]
-                S[i, i] = work[24 + i]
+                y[i] = work[W_GATE_Y + i]
+                S[i, i] = work[W_GATE_S + i]
             out[O_R + i] = y[i]
             if mask[i] != 0.0:
                 # the window sees the innovation within +-R_CLAMP: an absurd reading cannot overflow its sums
@@ -313,7 +357,7 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
             fs[F_BETA_T + 1] *= cfg[C_B2]
             out[O_LR] = adapt_step(theta, opt[:m], opt[m:], fs[F_BETA_T], fs[F_BETA_T + 1], past, z[2],
                                    int(cfg[C_HIDDEN]),
-                                   cfg[C_NORM:C_NORM + 22], np.sqrt(rnorm2), cfg[C_LR], cfg[C_SRATE],
+                                   cfg[C_NORM:C_NORM + NORM_SIZE], np.sqrt(rnorm2), cfg[C_LR], cfg[C_SRATE],
                                    cfg[C_GCLIP], cfg[C_B1], cfg[C_B2], cfg[C_EPS], work[W_SHARED:])
 
     # safety: bounded, finite state and a well-conditioned covariance

@@ -190,31 +190,16 @@ class Model:
         if not np.isfinite(t1) or t1 < 0:
             raise SpecError(f"threshold must be a finite number >= 0, got {t1}")
         use_adapt = (self.adapt.enabled and spec.adapts) if adapt is None else (bool(adapt) and spec.adapts)
-        cfg = np.zeros(K.CFG_SIZE)
-        cfg[K.C_METHOD] = spec.code
-        cfg[K.C_DT] = self.sample_interval
-        cfg[K.C_LEAD] = self.lead
-        cfg[K.C_HIDDEN] = self.hidden
-        cfg[K.C_MAXGAP] = self.max_gap
-        cfg[K.C_LAM] = self.points.lam
-        cfg[K.C_WM:K.C_WM + 7] = self.points.Wm
-        cfg[K.C_WC:K.C_WC + 7] = self.points.Wc
-        cfg[K.C_NORM:K.C_NORM + 22] = norm_array(self.normaliser)
-        cfg[K.C_YAW:K.C_YAW + 3] = self.yaw.to_array()
-        cfg[K.C_PHYS:K.C_PHYS + 3] = self.physics.to_array()[:3]
-        cfg[K.C_W:K.C_W + 3] = np.asarray(self.detector.w1, float)
-        cfg[K.C_W + 3:K.C_W + 12] = np.asarray(self.detector.w2, float).ravel()
-        cfg[K.C_T1] = t1
-        cfg[K.C_T2] = self.detector.gamma * t1
-        cfg[K.C_ADAPT] = 1.0 if use_adapt else 0.0
-        cfg[K.C_LR] = self.adapt.learning_rate
-        cfg[K.C_SRATE] = self.adapt.s_rate
-        cfg[K.C_GCLIP] = self.adapt.grad_clip
-        cfg[K.C_B1], cfg[K.C_B2], cfg[K.C_EPS] = self.adapt.beta1, self.adapt.beta2, self.adapt.eps
-        cfg[K.C_PFLOOR], cfg[K.C_PCEIL] = P_FLOOR, P_CEILING
-        cfg[K.C_LIMIT:K.C_LIMIT + 3] = STATE_LIMIT
-        cfg[K.C_GATE:K.C_GATE + 3] = self.gating.gates()
-        cfg[K.C_GREL:K.C_GREL + 3] = self.gating.release_steps(self.sample_interval)
+        cfg = K.pack_cfg(
+            method=spec.code, dt=self.sample_interval, lead=self.lead, hidden=self.hidden, max_gap=self.max_gap,
+            lam=self.points.lam, Wm=self.points.Wm, Wc=self.points.Wc, norm=norm_array(self.normaliser),
+            yaw=self.yaw.to_array(), phys=self.physics.to_array()[:3],  # the kernel has no travel resistance
+            w=np.concatenate([np.asarray(self.detector.w1, float), np.asarray(self.detector.w2, float).ravel()]),
+            t1=t1, t2=self.detector.gamma * t1, adapt=1.0 if use_adapt else 0.0,
+            lr=self.adapt.learning_rate, s_rate=self.adapt.s_rate, grad_clip=self.adapt.grad_clip,
+            beta1=self.adapt.beta1, beta2=self.adapt.beta2, eps=self.adapt.eps,
+            p_floor=P_FLOOR, p_ceiling=P_CEILING, limit=STATE_LIMIT, gate=self.gating.gates(),
+            gate_release=self.gating.release_steps(self.sample_interval))
         mats = np.stack([fit.process_noise, fit.measurement_noise, fit.initial_cov]).astype(np.float64)
         return cfg, np.ascontiguousarray(mats)
 
