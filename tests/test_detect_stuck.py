@@ -79,7 +79,7 @@ def test_saved_model_keeps_its_limits(tmp_path):
 
 def test_a_speed_step_is_caught_at_its_onset_by_the_step_test():
     model = trained_model(profile="robust")
-    assert np.isfinite(model.step_threshold)
+    assert np.isfinite(model.alarm_tests["step"]["threshold"])
     tr = drive(40.0, seed=33)
     v0 = model.detect(tr)
     assert v0["step_alarm"].sum() == 0

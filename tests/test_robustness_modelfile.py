@@ -252,6 +252,11 @@ def _edit(header, dotted: str, value):
     ("adaptation.eps", 0.0, "eps"),
     ("sigma_points.alpha", 1e-308, "alpha"),
     ("window", 2**70, "window"),
+    ("alarm_tests", [1.0], "alarm_tests must be a mapping"),
+    ("alarm_tests", {"nis": {"threshold": 1.0}}, "alarm test 'nis' is not one of"),
+    ("alarm_tests", {"step": {"threshold": -1.0}}, "step test takes one positive threshold"),
+    ("alarm_tests", {"step": {"threshold": 1.0, "window": 3}}, "step test takes one positive threshold"),
+    ("alarm_tests", {"step": 2.0}, "alarm test 'step'"),
 ])
 def test_edited_header_is_a_model_file_error(saved, tmp_path, field, value, words):
     _, header, blob, _ = saved
@@ -260,6 +265,17 @@ def test_edited_header_is_a_model_file_error(saved, tmp_path, field, value, word
     with pytest.raises(ModelFileError, match=words) as err:
         vids.load_model(path)
     assert str(path) in str(err.value)
+
+
+def test_a_file_from_before_the_alarm_test_seam_keeps_its_step_test(saved, tmp_path):
+    """Files written before vids.pipeline.alarms recorded the step test's threshold as ``step_threshold``."""
+    _, header, blob, _ = saved
+    old = {k: v for k, v in header.items() if k != "alarm_tests"}
+    path = tmp_path / "old.vids"
+    write_model(path, {**old, "step_threshold": 2.5}, blob)
+    assert vids.load_model(path).alarm_tests == {"step": {"threshold": 2.5}}
+    write_model(path, {**old, "step_threshold": None}, blob)
+    assert vids.load_model(path).alarm_tests == {}
 
 
 def test_other_files_posing_as_models(saved, tmp_path):

@@ -33,6 +33,7 @@ from numba import njit
 
 from vids.detect.isolate import HOLD_S, STATE_SIZE as _KIN_STATE, kinematic_step
 from vids.model.features import seconds_to_samples
+from vids.pipeline.kernel import O_RESET
 
 #: the step test's window (s)
 WINDOW_S = 0.3
@@ -74,3 +75,74 @@ def step_run(ring, st, speed, accel, resets, dt, window, limit, threshold, hold,
     """:func:`step_step` over a trace into ``out`` (bool)."""
     for k in range(speed.shape[0]):
         out[k] = step_step(ring, st, speed[k], accel[k], dt, window, limit, threshold, hold, resets[k])
+
+
+class StepTest:
+    """The step test behind the alarm-test seam (:mod:`vids.pipeline.alarms`); parameters ``threshold``
+    (m/s^2)."""
+
+    name = "step"
+    methods = ("ukf-mlp",)
+    #: headroom over its calibration on the training drives (it is not cross-fitted): the kinematic test's
+    #: (training setting ``kinematic_headroom``)
+    headroom = 1.5
+
+    @staticmethod
+    def _settings(model, params):
+        from vids.detect.isolate import kinematic_limit
+
+        dt = model.sample_interval
+        w = step_window(dt)
+        limit = kinematic_limit(model.methods["ukf-mlp"].measurement_noise, w, dt)
+        return dt, w, limit, float(params["threshold"]), hold_samples(dt)
+
+    def calibrate(self, data) -> dict:
+        """:math:`|\\kappa - b|` at the short window over the attack-free segments, after their warm-up: the
+        false-alarms-per-hour rule, times the headroom, and never under the check's noise limit."""
+        from vids.detect.isolate import kinematic_statistics
+        from vids.pipeline.response import WARMUP_S
+
+        _, w, limit, _, _ = self._settings(data.model, {"threshold": np.inf})
+        pieces = [kinematic_statistics(seg, resets, data.dt, w, limit)[warm:]
+                  for seg, resets, warm in data.segments(WARMUP_S, least=w + 1)]
+        cal = data.rule(pieces)
+        headroom = float(data.settings.get("kinematic_headroom", self.headroom))
+        data.record["ukf-mlp/step"] = {**cal.to_dict(), "headroom": headroom}
+        return {"threshold": float(max(headroom * cal.threshold, limit))}
+
+    def problem(self, params) -> str | None:
+        h = params.get("threshold") if isinstance(params, dict) else None
+        if (set(params) != {"threshold"} or isinstance(h, bool) or not isinstance(h, (int, float))
+                or not (h > 0 and np.isfinite(h))):
+            return f"the step test takes one positive threshold, got {params!r}"
+        return None
+
+    def run(self, model, params, trace, out) -> np.ndarray:
+        dt, w, limit, h, hold = self._settings(model, params)
+        hit = np.zeros(len(out), dtype=np.bool_)
+        step_run(np.zeros((w + 1, 2)), np.zeros(STATE_SIZE), trace["speed"].to_numpy(dtype=np.float64),
+                 trace["accel"].to_numpy(dtype=np.float64), np.ascontiguousarray(out[:, O_RESET] != 0.0),
+                 dt, w, limit, h, hold, hit)
+        return hit
+
+    def stream(self, model, params) -> "StepStream":
+        return StepStream(*self._settings(model, params))
+
+    def summary(self, params) -> str:
+        return f"step test: threshold {params['threshold']:.4g} m/s^2"
+
+
+class StepStream:
+    """The step test sample by sample (:func:`step_step`)."""
+
+    def __init__(self, dt, window, limit, threshold, hold):
+        self._args = (dt, window, limit, threshold, hold)
+        self._ring = np.zeros((window + 1, 2))
+        self._state = np.zeros(STATE_SIZE)
+
+    def reset(self) -> None:
+        self._ring[:] = 0.0
+        self._state[:] = 0.0
+
+    def step(self, values, out, reset) -> bool:
+        return bool(step_step(self._ring, self._state, values[3], values[5], *self._args, reset))

@@ -139,8 +139,8 @@ class Model:
     #: the stuck-reading test's limits (samples, per reading speed, yaw rate, accel; 0: none; empty when off;
     #: :mod:`vids.detect.stuck`)
     stuck_limits: tuple = ()
-    #: the step test's threshold (m/s^2; inf when off; :mod:`vids.detect.step`)
-    step_threshold: float = float("inf")
+    #: the alarm tests that are on (:mod:`vids.pipeline.alarms`): name -> their calibrated parameters
+    alarm_tests: Mapping = field(default_factory=dict)
     #: driving torque (N m) above which a released pedal means automatic drive (:mod:`vids.detect.automatic`;
     #: inf when off or the training logs had no motor torque)
     automatic_torque: float = float("inf")
@@ -341,17 +341,6 @@ class Model:
         """Whether the unseen-brake rule (:mod:`vids.detect.unseen_brake`) applies for ``method``: on, the
         learned estimator, and a model trained without a brake channel."""
         return bool(self.unseen_brake) and method == "ukf-mlp" and "brake" not in self.channels
-
-    def step_settings(self, method: str = DEFAULT_METHOD):
-        """``(window, limit, threshold, hold)`` of the step test for ``method`` (learned estimator only), or None."""
-        from vids.detect.isolate import kinematic_limit
-        from vids.detect.step import hold_samples, step_window
-
-        if method != "ukf-mlp" or not np.isfinite(self.step_threshold):
-            return None
-        w = step_window(self.sample_interval)
-        limit = kinematic_limit(self.methods[method].measurement_noise, w, self.sample_interval)
-        return w, limit, float(self.step_threshold), hold_samples(self.sample_interval)
 
     def stuck_for(self, method: str = DEFAULT_METHOD):
         """The stuck-reading test's limits for ``method`` (the learned estimator only), or None when off."""

@@ -158,7 +158,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "automatic_torque": model.automatic_torque if np.isfinite(model.automatic_torque) else None,
         "stop_speed": model.stop_speed if model.stop_speed > 0 else None,
         "unseen_brake": bool(model.unseen_brake),
-        "step_threshold": model.step_threshold if np.isfinite(model.step_threshold) else None,
+        "alarm_tests": {name: dict(params) for name, params in model.alarm_tests.items()},
         "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},
         "arrays_sha256": arrays_sha256,
@@ -174,6 +174,26 @@ def _response_header(model: Model, lateral: bool = False):
             "bins": r.bins.tolist(), "n_gears": r.n_gears, "hidden_mean": r.hidden_mean,
             "hidden_scale": r.hidden_scale, "target": r.target.tolist(), "command": r.command,
             **{k: getattr(r, k).tolist() for k in _RESPONSE_VECTORS}}
+
+
+def _alarm_tests(src, header) -> dict:
+    """The alarm tests' parameters (:mod:`vids.pipeline.alarms`), each checked by its test; a file written
+    before the seam records the step test as ``step_threshold``."""
+    from vids.pipeline.alarms import ALARM_TESTS
+
+    if "alarm_tests" not in header:
+        h = _positive_or_off(src, header, "step_threshold")
+        return {"step": {"threshold": h}} if math.isfinite(h) else {}
+    tests = header["alarm_tests"]
+    if not isinstance(tests, dict):
+        _fail(src, f"alarm_tests must be a mapping from test names to parameters, got {tests!r}")
+    for name, params in tests.items():
+        if name not in ALARM_TESTS:
+            _fail(src, f"alarm test {name!r} is not one of this vids's ({', '.join(ALARM_TESTS)})")
+        why = ALARM_TESTS[name].problem(params) if isinstance(params, dict) else f"got {params!r}"
+        if why is not None:
+            _fail(src, f"alarm test {name!r}: {why}")
+    return {name: dict(params) for name, params in tests.items()}
 
 
 def _positive_or_off(src, header, key: str) -> float:
@@ -547,7 +567,7 @@ def _build(src, header, arrays) -> Model:
                  response=response, response_config=response_config, response_threshold=response_h,
                  kinematic_threshold=_kinematic(src, header), lateral=lateral, lateral_threshold=lateral_h,
                  stuck_limits=_stuck(src, header),
-                 step_threshold=_positive_or_off(src, header, "step_threshold"),
+                 alarm_tests=_alarm_tests(src, header),
                  automatic_torque=_positive_or_off(src, header, "automatic_torque"),
                  stop_speed=_off_zero(_positive_or_off(src, header, "stop_speed")),
                  unseen_brake=_flag(src, header, "unseen_brake"),

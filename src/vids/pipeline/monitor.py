@@ -32,10 +32,9 @@ from vids.detect.standstill import stopping
 from vids.detect.unseen_brake import new_state as new_unseen_state
 from vids.detect.unseen_brake import page_accel_step, unseen_step
 from vids.detect.page import page_cap, page_step
-from vids.detect.step import STATE_SIZE as _STEP_STATE
-from vids.detect.step import step_step
 from vids.detect.stuck import stuck_step
 from vids.pipeline import kernel as K
+from vids.pipeline.alarms import active
 
 _NAN = float("nan")
 #: gated bitmask -> channel names (precomputed: the step stays allocation-light)
@@ -136,10 +135,7 @@ class Monitor:
         self._unseen = model.unseen_brake_for(method)
         self._unseen_ring, self._unseen_state = new_unseen_state(model.detector.window)
         self._w_accel = float(model.detector.w1[2])
-        self._step = model.step_settings(method)
-        if self._step is not None:
-            self._step_ring = np.zeros((self._step[0] + 1, 2))
-            self._step_state = np.zeros(_STEP_STATE)
+        self._alarm_streams = [test.stream(model, params) for _, test, params in active(model, method)]
         self._stuck = np.full((3, 2), np.nan)
 
     @property
@@ -182,9 +178,8 @@ class Monitor:
         self._auto[:] = new_auto_state()
         self._unseen_ring[:] = 0.0
         self._unseen_state[:] = 0.0
-        if self._step is not None:
-            self._step_ring[:] = 0.0
-            self._step_state[:] = 0.0
+        for stream in self._alarm_streams:
+            stream.reset()
 
     def step(self, sample: Mapping[str, float]) -> Verdict:
         """Process one sample: a mapping with ``t`` and any of the trace columns.
@@ -255,10 +250,8 @@ class Monitor:
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             s_response, z_response = float(res[1]), float(res[2])
-        if self._step is not None:
-            w, limit, h, hold = self._step
-            if step_step(self._step_ring, self._step_state, values[3], values[5], self.model.sample_interval, w,
-                         limit, h, hold, o[K.O_RESET] != 0.0):
+        for stream in self._alarm_streams:  # the alarm tests (vids.pipeline.alarms), as in batch
+            if stream.step(values, o, restart):
                 alarm = True
         ny = [abs(o[K.O_R + i]) / math.sqrt(o[K.O_S + i]) if o[K.O_S + i] > 0 else _NAN for i in range(3)]
         code = suspect_step(self._iso_ring, self._iso_state, bool(alarm), int(o[K.O_GATED]), values[3], values[5],

@@ -1,9 +1,9 @@
 """Calibrating the tests that compare the readings with each other or with what an attack does.
 
-The kinematic and step tests (:mod:`vids.detect.isolate`, :mod:`vids.detect.step`), the
-stuck-reading test (:mod:`vids.detect.stuck`) and automatic drive (:mod:`vids.detect.automatic`)
-need no model of the vehicle: each is set from the attack-free training drives alone, after the
-learned parts are fitted (:func:`vids.pipeline.training.train`).
+The kinematic test (:mod:`vids.detect.isolate`), the stuck-reading test (:mod:`vids.detect.stuck`),
+automatic drive (:mod:`vids.detect.automatic`) and the alarm tests of :mod:`vids.pipeline.alarms` (the
+step test, :mod:`vids.detect.step`) need no model of the vehicle: each is set from the attack-free
+training drives alone, after the learned parts are fitted (:func:`vids.pipeline.training.train`).
 """
 
 from __future__ import annotations
@@ -12,8 +12,6 @@ from dataclasses import replace
 
 import numpy as np
 
-from vids.detect.calibrate import calibrate
-from vids.model.features import segments, usable_rows
 from vids.pipeline.response import WARMUP_S
 
 #: headroom of the kinematic test over its calibration on the training drives (it is not cross-fitted)
@@ -43,9 +41,14 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
         if "brake" not in model.channels:
             say("unseen brake: no brake channel, so a released pedal's deceleration beyond the prediction "
                 "is left out of the window and Page tests")
-    if settings.get("step"):
-        model = _with_kinematic_test(model, loaded, dt, det_cfg, headroom, calibration, step=True)
-        say(f"step test: threshold {model.step_threshold:.4g} m/s^2")
+    from vids.pipeline.alarms import ALARM_TESTS, Calibration
+
+    for name, test in ALARM_TESTS.items():  # the tests behind the alarm-test seam, where the profile has them on
+        if settings.get(name):
+            data = Calibration(model, [tr for _, tr in loaded], dt, det_cfg, calibration, settings)
+            params = dict(test.calibrate(data))
+            model = replace(model, alarm_tests={**model.alarm_tests, name: params})
+            say(test.summary(params))
     if settings.get("stuck"):
         from vids.detect.stuck import READINGS, stuck_limits
 
@@ -57,38 +60,17 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
     return model
 
 
-def _kinematic_pieces(loaded, dt, window: int, limit: float):
-    """:math:`|\\kappa - b|` at ``window`` over every attack-free segment, after the warm-up."""
+def _with_kinematic_test(model, loaded, dt, det_cfg, headroom: float, calibration: dict):
+    """The model with the kinematic test (:mod:`vids.detect.isolate`) calibrated on the attack-free segments:
+    :math:`|\\kappa - b|` after each segment's warm-up, the false-alarms-per-hour rule times ``headroom``,
+    never under the check's noise limit."""
     from vids.detect.isolate import kinematic_statistics
+    from vids.pipeline.alarms import Calibration
 
-    warm = max(int(round(WARMUP_S / dt)), window + 1)
-    pieces = []
-    for _, tr in loaded:
-        ok = usable_rows(tr)
-        seg = segments(tr, dt)
-        for s in np.unique(seg[ok]):
-            rows = np.flatnonzero(seg == s)
-            if len(rows) > warm + 1:
-                resets = np.zeros(len(rows), bool)
-                resets[0] = True
-                pieces.append(kinematic_statistics(tr.iloc[rows], resets, dt, window, limit)[warm:])
-    return pieces
-
-
-def _with_kinematic_test(model, loaded, dt, det_cfg, headroom: float, calibration: dict, step: bool = False):
-    """The model with the kinematic test (:mod:`vids.detect.isolate`) calibrated on the attack-free segments;
-    ``step``: the step test instead (the same check at the short window, :mod:`vids.detect.step`)."""
-    if step:
-        from vids.detect.isolate import kinematic_limit
-        from vids.detect.step import step_window
-
-        window = step_window(dt)
-        limit = kinematic_limit(model.methods["ukf-mlp"].measurement_noise, window, dt)
-    else:
-        window, limit = model.isolation()
-    pieces = _kinematic_pieces(loaded, dt, window, limit)
-    cal = calibrate(pieces, [np.ones_like(p) for p in pieces], 0.0, dt, det_cfg.false_alarms_per_hour,
-                    det_cfg.false_alarm_rate)
-    calibration["ukf-mlp/step" if step else "ukf-mlp/kinematic"] = {**cal.to_dict(), "headroom": headroom}
-    h = max(headroom * cal.threshold, limit)
-    return replace(model, **{"step_threshold" if step else "kinematic_threshold": h})
+    window, limit = model.isolation()
+    data = Calibration(model, [tr for _, tr in loaded], dt, det_cfg, calibration)
+    pieces = [kinematic_statistics(seg, resets, dt, window, limit)[warm:]
+              for seg, resets, warm in data.segments(WARMUP_S, least=window + 1)]
+    cal = data.rule(pieces)
+    calibration["ukf-mlp/kinematic"] = {**cal.to_dict(), "headroom": headroom}
+    return replace(model, kinematic_threshold=max(headroom * cal.threshold, limit))

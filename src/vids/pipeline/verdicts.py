@@ -8,7 +8,7 @@ window and Page tests; automatic drive (:mod:`vids.detect.automatic`)
 and coming to a stop (:mod:`vids.detect.standstill`) mask the window test, restart the Page
 test and pause the command-response test; the Page CUSUM on the acceleration innovation
 (:mod:`vids.detect.page`); the command-response and lateral tests (:mod:`vids.pipeline.response`);
-the step test (:mod:`vids.detect.step`); the suspect rule with the kinematic test
+the alarm tests of :mod:`vids.pipeline.alarms` (the step test, :mod:`vids.detect.step`); the suspect rule with the kinematic test
 (:mod:`vids.detect.isolate`); the stuck-reading test (:mod:`vids.detect.stuck`), whose channel
 overrides the rule's.  Each test adds its ``<test>_alarm`` column (docs/design.md, "Verdicts").
 """
@@ -21,6 +21,7 @@ import pandas as pd
 from vids.detect.blocked import B_ON
 from vids.detect.page import page_cap, page_statistic
 from vids.pipeline import kernel as K
+from vids.pipeline.alarms import active
 from vids.pipeline.registry import DEFAULT_METHOD
 
 
@@ -65,10 +66,10 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     res = response_test(model, table, trace, out, method, "response", pause)
     s_response, z_response = (res[:, 1], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     lateral = response_test(model, table, trace, out, method, "lateral")
-    step = step_alarms(model, trace, out, method)
-    if step is not None:
-        table["step_alarm"] = step.astype(np.int8)
-        table["alarm"] = (table["alarm"].to_numpy() | step).astype(np.int8)
+    for name, test, params in active(model, method):  # the alarm tests (vids.pipeline.alarms)
+        hit = test.run(model, params, trace, out)
+        table[name + "_alarm"] = hit.astype(np.int8)
+        table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), s_response, z_response, method)
     if lateral is not None:
         codes = lateral_codes(codes, lateral[:, 4] != 0.0)
@@ -151,21 +152,6 @@ def suspect_codes(model, trace: pd.DataFrame, out: np.ndarray, alarm: np.ndarray
                 np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
                 model.sample_interval, window, limit, model.kinematic_for(method), codes)
     return codes
-
-
-def step_alarms(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
-    """The step test's alarm per sample (:mod:`vids.detect.step`), or None when off."""
-    cfg = model.step_settings(method)
-    if cfg is None:
-        return None
-    from vids.detect.step import STATE_SIZE, step_run
-
-    w, limit, h, hold = cfg
-    hit = np.zeros(len(out), dtype=np.bool_)
-    step_run(np.zeros((w + 1, 2)), np.zeros(STATE_SIZE), trace["speed"].to_numpy(dtype=np.float64),
-             trace["accel"].to_numpy(dtype=np.float64), np.ascontiguousarray(out[:, K.O_RESET] != 0.0),
-             model.sample_interval, w, limit, h, hold, hit)
-    return hit
 
 
 def stuck_codes(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD):
