@@ -5,18 +5,20 @@ from __future__ import annotations
 import argparse
 import sys
 
+from vids.pipeline.alarms import ALARM_TESTS
+
 
 #: the robust profile's tests and calibration steps that `vids train` can switch on or off, with their help
 SWITCHES = {
     "response": "the command-response test",
     "kinematic": "the kinematic (speed vs accelerometer) test",
     "blocked": "the blocked-command test: does the car move as if it got no commands?",
-    "step": "the step test: the kinematic check over 0.3 s, for a reading that jumps",
     "stuck": "the stuck-reading test: a reading that repeats exactly while the car moves",
     "lateral": "the lateral response test on the yaw rate from the steering",
     "cross_calibrate": "cross-fitted thresholds",
     "response_gear": "the gear as an input of the command-response model, when the logs have it",
 }
+SWITCHES.update({name: test.description for name, test in ALARM_TESTS.items()})  # the alarm tests' own
 #: the switches the robust profile leaves off
 OFF_IN_ROBUST = ("response_gear",)
 

@@ -82,6 +82,7 @@ class StepTest:
     (m/s^2)."""
 
     name = "step"
+    description = "the step test: the kinematic check over 0.3 s, for a reading that jumps"
     methods = ("ukf-mlp",)
     #: headroom over its calibration on the training drives (it is not cross-fitted): the kinematic test's
     #: (training setting ``kinematic_headroom``)

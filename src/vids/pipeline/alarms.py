@@ -53,6 +53,8 @@ class AlarmTest(Protocol):
 
     #: the profile setting that switches it on, its key in the model file, its verdict column's prefix
     name: str
+    #: one line for ``vids train --help`` (its switch ``--<name> on|off``)
+    description: str
     #: the methods it runs for (:data:`vids.pipeline.registry.METHODS`)
     methods: tuple
 

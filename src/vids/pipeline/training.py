@@ -51,6 +51,7 @@ from vids.model.yaw import YawModel
 from vids.pipeline import kernel as K
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
+from vids.pipeline.alarms import ALARM_TESTS
 from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
 from vids.pipeline.response import (TORQUE_COMMAND, ResponseConfig, calibrate_blocked, calibrate_response,
@@ -87,10 +88,11 @@ _KEYS = {
     "response_headroom": ("response", "headroom"), "response_hidden": ("response", "hidden"),
     "response_epochs": ("response", "max_epochs"), "response_cross_fit": ("response", "cross_fit"),
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
-    "stuck": ("kinematic", None), "step": ("kinematic", None), "automatic": ("kinematic", None),
+    "stuck": ("kinematic", None), "automatic": ("kinematic", None),
     "standstill": ("kinematic", None), "response_gear": ("kinematic", None),
     "unseen_brake": ("kinematic", None),
     "blocked": ("kinematic", None),
+    **{name: ("kinematic", None) for name in ALARM_TESTS},  # each alarm test's switch (vids.pipeline.alarms)
 }
 
 
