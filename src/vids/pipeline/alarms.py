@@ -84,8 +84,8 @@ class Calibration:
     """What a test is calibrated on: the attack-free training drives and the model fitted so far.
 
     ``record`` collects calibration records (``model.training["calibration"]``); :meth:`segments` gives
-    every attack-free, complete, contiguous stretch with a reset at its first sample, and :meth:`rule` the
-    false-alarms-per-hour threshold (:func:`vids.detect.calibrate.calibrate`) of per-sample statistics.
+    every attack-free, complete, contiguous stretch with a reset at its first sample, :meth:`outputs` the
+    estimator's outputs over one, and :meth:`rule` the false-alarms-per-hour threshold (:func:`vids.detect.calibrate.calibrate`) of per-sample statistics.
     """
 
     model: object
@@ -111,6 +111,13 @@ class Calibration:
                     resets = np.zeros(len(rows), bool)
                     resets[0] = True
                     yield tr.iloc[rows], resets, warm
+
+    def outputs(self, segment: pd.DataFrame, method: str = "ukf-mlp") -> np.ndarray:
+        """The kernel's outputs (:mod:`vids.pipeline.kernel`) over one segment, from a fresh state."""
+        from vids.pipeline.model import run_trace
+
+        cfg, mats = self.model.kernel_config(method)
+        return run_trace(self.model.new_state(), cfg, mats, segment)
 
     def rule(self, pieces: list):
         """The calibration result of the statistics ``pieces`` (an alarm where a statistic exceeds it)."""
