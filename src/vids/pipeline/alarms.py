@@ -116,7 +116,7 @@ class Calibration:
         """The kernel's outputs (:mod:`vids.pipeline.kernel`) over one segment, from a fresh state."""
         from vids.pipeline.model import run_trace
 
-        cfg, mats = self.model.kernel_config(method)
+        cfg, mats = self.model.kernel_config(method, threshold=0.0)  # the window test's t1 may not be set yet
         return run_trace(self.model.new_state(), cfg, mats, segment)
 
     def rule(self, pieces: list):
