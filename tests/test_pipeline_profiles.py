@@ -18,12 +18,20 @@ def test_robust_is_the_default_profile():
     assert DEFAULT_PROFILE == "robust"
 
 
-def test_vids_train_says_which_switches_the_robust_profile_turns_on():
-    """The CLI keeps its own list (importing the profiles at start-up would load the whole pipeline)."""
-    from vids.commands.train import OFF_IN_ROBUST, SWITCHES
+def test_vids_train_says_which_switches_the_robust_profile_turns_on(capsys):
+    """Every switch, the alarm tests' included, is offered, and its help says what the robust profile does."""
+    from vids.cli import main
+    from vids.commands.train import SWITCHES
+    from vids.pipeline.alarms import ALARM_TESTS
 
+    assert set(ALARM_TESTS) <= set(SWITCHES)
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
     robust = PROFILES["robust"].settings
-    assert {n for n in SWITCHES if not robust.get(n)} == set(OFF_IN_ROBUST)
+    for name, what in SWITCHES.items():
+        said = "on" if robust.get(name) else "off"
+        assert f"{' '.join(what.split())} (robust: {said})" in text, name
 
 
 def test_paper_profile_keeps_the_papers_settings():

@@ -19,8 +19,6 @@ SWITCHES = {
     "response_gear": "the gear as an input of the command-response model, when the logs have it",
 }
 SWITCHES.update({name: test.description for name, test in ALARM_TESTS.items()})  # the alarm tests' own
-#: the switches the robust profile leaves off
-OFF_IN_ROBUST = ("response_gear",)
 
 
 def register(subparsers, name: str) -> None:
@@ -56,8 +54,12 @@ def register(subparsers, name: str) -> None:
                    help="online adaptation rate of the MLP (paper 1e-3, robust 1e-4; 0 = frozen)")
     p.add_argument("--page-drift", type=float, default=None, metavar="NU",
                    help="drift of the Page CUSUM on the acceleration innovation, 0 = off (robust 0.2)")
+    from vids.pipeline.profiles import PROFILES
+
+    robust = PROFILES["robust"].settings
     for name, what in SWITCHES.items():
-        p.add_argument("--" + name.replace("_", "-"), choices=["on", "off"], default=None, help=what + (" (robust: off)" if name in OFF_IN_ROBUST else " (robust: on)"))
+        p.add_argument("--" + name.replace("_", "-"), choices=["on", "off"], default=None,
+                       help=what + (" (robust: on)" if robust.get(name) else " (robust: off)"))
     p.set_defaults(func=run)
 
 
