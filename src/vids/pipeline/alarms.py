@@ -5,7 +5,7 @@ An alarm test (:class:`AlarmTest`) reads the trace's readings and the estimator'
 :data:`ALARM_TESTS` is all that the rest of vids needs:
 
 * ``vids train`` (:func:`vids.pipeline.readings.with_reading_tests`) calls its ``calibrate`` with a
-  :class:`Calibration` of the attack-free training drives when the profile setting of its ``name`` is on,
+  :class:`CalibrationData` of the attack-free training drives when the profile setting of its ``name`` is on,
   and keeps the parameters it returns (a mapping of numbers) in ``Model.alarm_tests[name]``;
 * the model file stores them under ``alarm_tests`` and checks them with the test's ``problem``
   (:mod:`vids.pipeline.modelfile`);
@@ -58,7 +58,7 @@ class AlarmTest(Protocol):
     #: the methods it runs for (:data:`vids.pipeline.registry.METHODS`)
     methods: tuple
 
-    def calibrate(self, data: "Calibration") -> Mapping[str, float]:
+    def calibrate(self, data: "CalibrationData") -> Mapping[str, float]:
         """Its parameters, set on the attack-free training drives (records go into ``data.record``)."""
         ...
 
@@ -80,7 +80,7 @@ class AlarmTest(Protocol):
 
 
 @dataclass
-class Calibration:
+class CalibrationData:
     """What a test is calibrated on: the attack-free training drives and the model fitted so far.
 
     ``record`` collects calibration records (``model.training["calibration"]``); :meth:`segments` gives

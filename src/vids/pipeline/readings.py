@@ -41,11 +41,11 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
         if "brake" not in model.channels:
             say("unseen brake: no brake channel, so a released pedal's deceleration beyond the prediction "
                 "is left out of the window and Page tests")
-    from vids.pipeline.alarms import ALARM_TESTS, Calibration
+    from vids.pipeline.alarms import ALARM_TESTS, CalibrationData
 
     for name, test in ALARM_TESTS.items():  # the tests behind the alarm-test seam, where the profile has them on
         if settings.get(name):
-            data = Calibration(model, [tr for _, tr in loaded], dt, det_cfg, calibration, settings)
+            data = CalibrationData(model, [tr for _, tr in loaded], dt, det_cfg, calibration, settings)
             params = dict(test.calibrate(data))
             model = replace(model, alarm_tests={**model.alarm_tests, name: params})
             say(test.summary(params))
@@ -65,10 +65,10 @@ def _with_kinematic_test(model, loaded, dt, det_cfg, headroom: float, calibratio
     :math:`|\\kappa - b|` after each segment's warm-up, the false-alarms-per-hour rule times ``headroom``,
     never under the check's noise limit."""
     from vids.detect.isolate import kinematic_statistics
-    from vids.pipeline.alarms import Calibration
+    from vids.pipeline.alarms import CalibrationData
 
     window, limit = model.isolation()
-    data = Calibration(model, [tr for _, tr in loaded], dt, det_cfg, calibration)
+    data = CalibrationData(model, [tr for _, tr in loaded], dt, det_cfg, calibration)
     pieces = [kinematic_statistics(seg, resets, dt, window, limit)[warm:]
               for seg, resets, warm in data.segments(WARMUP_S, least=window + 1)]
     cal = data.rule(pieces)
