@@ -88,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
               f"calibrated for {model.detector.false_alarms_per_hour:g} false alarm(s) per hour but so little "
               f"data under-samples the rare excursions of normal driving (one 10-min drive gave 12-36 per hour "
               f"on new drives); give at least {MIN_MINUTES:.0f} min of varied driving", file=sys.stderr)
+    for line in tr.get("coverage", {}).get("gaps", []):  # where the models extrapolate (vids.model.coverage)
+        print(f"vids train: warning: {line}", file=sys.stderr)
     d = model.detector
     target = (f"{d.false_alarm_rate:g} per sample" if d.false_alarm_rate is not None
               else f"{d.false_alarms_per_hour:g} false alarm(s)/h")

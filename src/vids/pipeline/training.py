@@ -51,6 +51,7 @@ from vids.model.yaw import YawModel
 from vids.pipeline import kernel as K
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
+from vids.model.coverage import coverage
 from vids.pipeline.alarms import ALARM_TESTS
 from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
@@ -286,6 +287,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
             rows = np.flatnonzero(ok & (seg == s))
             for j, col in enumerate(("speed", "yaw_rate", "accel")):
                 pieces[j].append(tr[col].to_numpy(dtype=float)[rows])
+    cover = coverage([tr for _, tr in loaded], dt, ("throttle", "brake") if "brake" in channels else ("throttle",))
     masks = [chronological_split(p) for p in pairs]
     masks1 = [chronological_split(p) for p in one_step]
     train_pairs = Pairs.concat([p.select(m) for p, m in zip(pairs, masks)])
@@ -393,6 +395,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         "train_seconds": rep.seconds, "calibration_samples": int(calib_n), "profile": str(profile),
         "calibration": calibration,
         "mlp_config": {f.name: getattr(mlp_cfg, f.name) for f in fields(mlp_cfg)},
+        "coverage": cover.to_dict(),
     }
     model = replace(model.with_thresholds(**thresholds), training=training)
     if settings.get("cross_calibrate"):
