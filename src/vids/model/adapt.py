@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vids.model.mlp import adam_update_corrected, mlp_accumulate_grad
+from vids.model.mlp import N_IN, adam_update_corrected, mlp_accumulate_grad
 from vids.model.transition import NORM_TARGET, normalise_inputs
 
 
@@ -70,7 +70,7 @@ def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, no
     """One bounded Adam step on one pair; returns the learning rate used (0 if skipped).
 
     ``beta1_t``, ``beta2_t`` are :math:`\\beta_1^t, \\beta_2^t` at this step (the caller keeps the
-    running products); ``work`` is scratch of at least ``len(theta) + hidden + 5`` floats."""
+    running products); ``work`` is scratch of at least ``len(theta) + hidden + N_IN`` floats."""
     e = np.exp(-s_rate * residual_norm)
     rate = lr * e / (1.0 + e)  # = lr (1 - sigmoid(s_rate |r|)), accurate for large |r|
     if not rate > 0.0:
@@ -78,7 +78,7 @@ def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, no
     P = theta.shape[0]
     g = work[:P]
     pre = work[P:P + hidden]
-    z = work[P + hidden:P + hidden + 5]
+    z = work[P + hidden:P + hidden + N_IN]
     for p in range(P):
         g[p] = 0.0
     normalise_inputs(past_inputs, norm, z)

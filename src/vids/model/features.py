@@ -1,7 +1,7 @@
 """Features and training data for the learned dynamics (paper, "Machine Learning").
 
-The MLP sees five inputs at sample :math:`k` and predicts the acceleration
-50 ms later (Xu et al. 2019, as the paper):
+The MLP sees the inputs declared in :mod:`vids.model.inputs` at sample :math:`k` and predicts the
+acceleration 50 ms later (Xu et al. 2019, as the paper); the declaration holds the paper's five:
 
 ======  ===========================================  ======
 index   input                                        unit
@@ -53,11 +53,13 @@ import numpy as np
 import pandas as pd
 
 from vids.errors import InputError
+from vids.model import inputs as _inputs
 
 #: paper: the target is the acceleration 50 ms after the input
 LEAD_S = 0.05
-FEATURES = ("pedal", "steer", "speed", "yaw_rate", "accel")
-N_FEATURES = len(FEATURES)
+#: the MLP's inputs, from their declaration (:mod:`vids.model.inputs`)
+FEATURES = _inputs.FEATURES
+N_FEATURES = _inputs.N_IN
 MEASURED = ("speed", "yaw_rate", "accel")
 #: plausibility bounds of the outlier rule
 ACCEL_LIMIT = 15.0
@@ -111,15 +113,27 @@ def lead_steps(dt: float, lead_s: float = LEAD_S, source: str | None = None) -> 
     return max(1, int(np.floor(lead_s / dt + 0.5 + 1e-9)))
 
 
-def feature_matrix(trace: pd.DataFrame) -> np.ndarray:
-    """The five MLP inputs of every row, shape ``(n, 5)`` (NaN where missing)."""
-    return np.column_stack([
-        unified_pedal(trace["throttle"], trace["brake"]),
-        trace["steer"].to_numpy(dtype=float),
-        trace["speed"].to_numpy(dtype=float),
-        trace["yaw_rate"].to_numpy(dtype=float),
-        trace["accel"].to_numpy(dtype=float),
-    ])
+def feature_matrix(trace: pd.DataFrame, segment: np.ndarray | None = None) -> np.ndarray:
+    """The MLP inputs (:data:`vids.model.inputs.INPUTS`) of every row, shape ``(n, N_FEATURES)`` (NaN where
+    missing).  A command input with a lag takes the commands ``lag`` rows earlier within the row's
+    ``segment`` (:func:`segments`; the segment's first row stands in before it, as in the kernel)."""
+    n = len(trace)
+    rows = np.arange(n)
+    if _inputs.MAX_LAG and segment is not None:
+        first = np.r_[0, np.flatnonzero(np.diff(segment) != 0) + 1]
+        start = np.repeat(first, np.diff(np.r_[first, n]))
+    else:
+        start = np.zeros(n, dtype=np.int64)
+    throttle, brake = trace["throttle"].to_numpy(dtype=float), trace["brake"].to_numpy(dtype=float)
+    cols = []
+    for i in _inputs.INPUTS:
+        if i.source in _inputs.STATE_SOURCES:
+            cols.append(trace[i.source].to_numpy(dtype=float))
+            continue
+        value = {"pedal": lambda: unified_pedal(throttle, brake), "throttle": lambda: throttle,
+                 "brake": lambda: brake, "steer": lambda: trace["steer"].to_numpy(dtype=float)}[i.source]()
+        cols.append(value[np.maximum(rows - i.lag, start)] if i.lag else value)
+    return np.column_stack(cols)
 
 
 def _running_median(x: np.ndarray, width: int) -> np.ndarray:
@@ -165,7 +179,7 @@ def outlier_rows(trace: pd.DataFrame) -> np.ndarray:
 class Pairs:
     """Transitions of one trace: ``inputs[i]`` at row ``rows[i]``, ``future[i]`` ``lead`` rows later.
 
-    Both are feature rows (:data:`FEATURES`); the MLP target is ``future[:, 4]``.
+    Both are feature rows (:data:`FEATURES`); the MLP target is the acceleration of ``future``.
     ``segment[i]`` numbers the contiguous attack-free stretch the pair lies in
     (used by the chronological split).
     """
@@ -178,7 +192,7 @@ class Pairs:
     @property
     def targets(self) -> np.ndarray:
         """Acceleration ``lead`` samples after the inputs."""
-        return self.future[:, 4]
+        return self.future[:, _inputs.I_ACCEL]
 
     def select(self, mask: np.ndarray) -> "Pairs":
         return Pairs(self.inputs[mask], self.future[mask], self.rows[mask], self.segment[mask])
@@ -215,10 +229,10 @@ def segments(trace: pd.DataFrame, dt: float) -> np.ndarray:
 
 def supervised_pairs(trace: pd.DataFrame, dt: float, lead: int) -> Pairs:
     """Pairs (features at ``k``, features at ``k + lead``) of one trace (rules in the module docstring)."""
-    x = feature_matrix(trace)
+    seg = segments(trace, dt)
+    x = feature_matrix(trace, seg)
     ok = usable_rows(trace)
     t = trace["t"].to_numpy(dtype=float)
-    seg = segments(trace, dt)
     n = len(trace) - lead
     if n <= 0:
         return Pairs.concat([])

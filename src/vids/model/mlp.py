@@ -31,11 +31,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-N_IN = 5
+from vids.model.inputs import N_IN as _N_IN
+
+#: the inputs' count, from their declaration (:mod:`vids.model.inputs`; the paper's 5)
+N_IN = _N_IN
 
 
 def n_params(hidden: int) -> int:
-    """Length of the flat parameter vector: ``7 H + 1``."""
+    """Length of the flat parameter vector: ``(N_IN + 2) H + 1`` (``7 H + 1`` for the paper's inputs)."""
     return (N_IN + 2) * hidden + 1
 
 

@@ -32,7 +32,8 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
-from vids.model.features import Normaliser, unified_pedal
+from vids.model.features import Normaliser
+from vids.model.inputs import CMD_INPUTS, LAG, MAX_LAG, SOURCE, STATE_COLUMN, STATE_INPUTS, command_value
 from vids.model.mlp import N_IN, mlp_forward
 from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel, yaw_transition
@@ -72,62 +73,82 @@ def _clamp_norm(f, norm, i):
 
 @njit(cache=True)
 def normalise_inputs(feats, norm, z):
-    """Clamp the raw five inputs to the envelope and z-score them into ``z``."""
-    for i in range(5):
+    """Clamp the raw inputs (:data:`vids.model.inputs.INPUTS`) to the envelope and z-score them into ``z``."""
+    for i in range(N_IN):
         z[i] = _clamp_norm(feats[i], norm, i)
 
 
 @njit(cache=True)
 def mlp_accel(theta, hidden, norm, feats, z):
-    """The MLP's acceleration (m/s^2) for raw inputs ``feats``; ``z`` is scratch (length 5)."""
+    """The MLP's acceleration (m/s^2) for raw inputs ``feats``; ``z`` is scratch (length ``N_IN``)."""
     normalise_inputs(feats, norm, z)
     return mlp_forward(theta, hidden, z) * norm[NORM_TARGET + 1] + norm[NORM_TARGET]
 
 
 @njit(cache=True)
-def learned_transition(x, pedal, steer, theta, hidden, norm, yaw, dt, lead, feats, z, out):
-    """Learned transition of one state ``x`` into ``out`` (``feats``, ``z``: scratch of length 5)."""
+def command_inputs(cmd, hist, feats):
+    """Write the command inputs of :data:`vids.model.inputs.INPUTS` into ``feats``: ``cmd`` the commands
+    (throttle, brake, steer) of the sample the prediction starts from, ``hist`` the ones before it, flat
+    (``hist[3 m:3 m + 3]`` those ``m + 1`` samples earlier; at least ``3 MAX_LAG`` floats)."""
+    for c in range(CMD_INPUTS.shape[0]):
+        i = CMD_INPUTS[c]
+        lag = LAG[i]
+        if lag == 0:
+            feats[i] = command_value(SOURCE[i], cmd[0], cmd[1], cmd[2])
+        else:
+            o = 3 * (lag - 1)
+            feats[i] = command_value(SOURCE[i], hist[o], hist[o + 1], hist[o + 2])
+
+
+@njit(cache=True)
+def learned_transition(x, feats, steer, theta, hidden, norm, yaw, dt, lead, z, out):
+    """Learned transition of one state ``x`` into ``out``: ``feats`` holds the command inputs
+    (:func:`command_inputs`; its state entries are overwritten), ``z`` scratch of length ``N_IN``."""
     v = x[0]
     r = x[1]
     a = x[2]
-    feats[0] = pedal
-    feats[1] = steer
-    feats[2] = v
-    feats[3] = r
-    feats[4] = a
+    for c in range(STATE_INPUTS.shape[0]):
+        feats[STATE_INPUTS[c]] = x[STATE_COLUMN[c]]
     a_lead = mlp_accel(theta, hidden, norm, feats, z)
     out[0] = v + dt * a
     out[1] = yaw_transition(r, v, steer, yaw[0], yaw[1], yaw[2])
     out[2] = a + (a_lead - a) / lead
 
 
-
-
 @njit(cache=True)
-def learned_transition_points(sig, sig_f, pedal, steer, theta, hidden, norm, yaw, dt, lead, base):
+def learned_transition_points(sig, sig_f, feats, steer, theta, hidden, norm, yaw, dt, lead, base):
     """:func:`learned_transition` of every row of ``sig`` into ``sig_f`` at once.
 
-    The commands are shared by all points, so their share of the first layer
-    (``base``, scratch of length ``hidden``) is computed once; the hidden loop runs
-    over all points together (branch-free ReLU).  Same arithmetic as the
-    per-point function up to summation order."""
+    The command inputs (``feats``, :func:`command_inputs`) are shared by all points, so their share of the
+    first layer (``base``, scratch of ``hidden + N_IN`` floats) is computed once; the hidden loop runs over
+    all points together (branch-free ReLU).  Each sum runs in the declaration's order, first the command
+    inputs, then the states: the same arithmetic as the per-point function up to summation order."""
     npts = sig.shape[0]
-    o1 = 5 * hidden
+    o1 = N_IN * hidden
     o2 = o1 + hidden
-    zp = _clamp_norm(pedal, norm, 0)
-    zs = _clamp_norm(steer, norm, 1)
+    z = base[hidden:hidden + N_IN]
+    for c in range(CMD_INPUTS.shape[0]):
+        i = CMD_INPUTS[c]
+        z[i] = _clamp_norm(feats[i], norm, i)
     for j in range(hidden):
-        base[j] = theta[o1 + j] + theta[j * 5] * zp + theta[j * 5 + 1] * zs
+        b = theta[o1 + j]
+        for c in range(CMD_INPUTS.shape[0]):
+            i = CMD_INPUTS[c]
+            b += theta[j * N_IN + i] * z[i]
+        base[j] = b
     for k in range(npts):
         v = sig[k, 0]
         r = sig[k, 1]
         a = sig[k, 2]
-        z2 = _clamp_norm(v, norm, 2)
-        z3 = _clamp_norm(r, norm, 3)
-        z4 = _clamp_norm(a, norm, 4)
+        for c in range(STATE_INPUTS.shape[0]):
+            i = STATE_INPUTS[c]
+            z[i] = _clamp_norm(sig[k, STATE_COLUMN[c]], norm, i)
         out = theta[o2 + hidden]
         for j in range(hidden):
-            h = base[j] + theta[j * 5 + 2] * z2 + theta[j * 5 + 3] * z3 + theta[j * 5 + 4] * z4
+            h = base[j]
+            for c in range(STATE_INPUTS.shape[0]):
+                i = STATE_INPUTS[c]
+                h += theta[j * N_IN + i] * z[i]
             out += theta[o2 + j] * max(h, 0.0)
         a_lead = out * norm[NORM_TARGET + 1] + norm[NORM_TARGET]
         sig_f[k, 0] = v + dt * a
@@ -154,7 +175,8 @@ class LearnedDynamics:
 
     >>> import numpy as np
     >>> from vids.model.mlp import n_params
-    >>> nz = Normaliser(np.zeros(5), np.ones(5), 0.0, 1.0, -np.full(5, 9.0), np.full(5, 9.0))
+    >>> from vids.model.inputs import N_IN
+    >>> nz = Normaliser(np.zeros(N_IN), np.ones(N_IN), 0.0, 1.0, -np.full(N_IN, 9.0), np.full(N_IN, 9.0))
     >>> dyn = LearnedDynamics(np.zeros(n_params(20)), 20, nz, YawModel(0.5, 0.1, 0.0), lead=1)
     >>> dyn.transition(np.array([10.0, 0.2, 1.0]), 0.5, 0.0, 0.1, 0.05).round(6).tolist()
     [10.05, 0.2, 0.0]
@@ -167,10 +189,14 @@ class LearnedDynamics:
     lead: int = 1
 
     def transition(self, state, throttle, brake, steer, dt):
+        """One step; an input with a lag takes these commands too (a single step has no history)."""
         out = np.empty(3)
-        learned_transition(np.asarray(state, float), float(unified_pedal(throttle, brake)), float(steer),
-                           self.theta, self.hidden, norm_array(self.normaliser), self.yaw.to_array(),
-                           float(dt), float(self.lead), np.empty(5), np.empty(5), out)
+        cmd = np.array([throttle, brake, steer], dtype=float)
+        feats = np.empty(N_IN)
+        command_inputs(cmd, np.tile(cmd, max(MAX_LAG, 1)), feats)
+        learned_transition(np.asarray(state, float), feats, float(steer), self.theta, self.hidden,
+                           norm_array(self.normaliser), self.yaw.to_array(), float(dt), float(self.lead),
+                           np.empty(N_IN), out)
         return out
 
 

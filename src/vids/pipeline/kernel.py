@@ -58,7 +58,8 @@ from vids.estimate.linalg import condition_covariance
 from vids.estimate.sigma import sigma_points, unscented_transform
 from vids.estimate.ukf import N_MATS, N_VEC, identity_update
 from vids.model.adapt import adapt_step
-from vids.model.transition import NORM_SIZE, learned_transition_points, physics_matrices
+from vids.model.inputs import MAX_LAG, N_IN, STATE_COLUMN, STATE_INPUTS
+from vids.model.transition import NORM_SIZE, command_inputs, learned_transition_points, physics_matrices
 
 
 def _layout(fields):
@@ -122,11 +123,14 @@ C_GATE, C_GREL = CFG["gate"], CFG["gate_release"]
 #: mats[0] = Q, mats[1] = R, mats[2] = P0
 M_Q, M_R, M_P0 = 0, 1, 2
 
+#: rows of the command history in the state (the inputs' longest lag, at least one)
+HIST_ROWS = max(MAX_LAG, 1)
+
 FS, FS_SIZE = _layout((
-    ("x", 3), ("t", 1), ("init", 1), ("cmd", 3), ("beta_t", 2),
+    ("x", 3), ("t", 1), ("init", 1), ("cmd", 3), ("hist", 3 * HIST_ROWS), ("beta_t", 2),
     ("feat_count", 1), ("feat_head", 1), ("s1", 1), ("s2", 1), ("alarm", 1), ("steps", 1), ("gate_count", 3),
 ))
-F_X, F_T, F_INIT, F_CMD = FS["x"], FS["t"], FS["init"], FS["cmd"]
+F_X, F_T, F_INIT, F_CMD, F_HIST = FS["x"], FS["t"], FS["init"], FS["cmd"], FS["hist"]
 F_BETA_T, F_FCOUNT, F_FHEAD = FS["beta_t"], FS["feat_count"], FS["feat_head"]
 F_S1, F_S2, F_ALARM, F_STEPS, F_GCOUNT = FS["s1"], FS["s2"], FS["alarm"], FS["steps"], FS["gate_count"]
 
@@ -183,7 +187,7 @@ class KernelState:
         fs = np.zeros(FS_SIZE)
         fs[F_BETA_T:F_BETA_T + 2] = 1.0  # beta^0
         return cls(fs, np.zeros((3, 3)), np.zeros(ACC_SIZE), np.zeros((int(window), 3)), th,
-                   np.zeros(2 * len(th)), np.zeros((max(int(lead), 1), 5)), np.zeros(W_SHARED + 2 * len(th) + 64),
+                   np.zeros(2 * len(th)), np.zeros((max(int(lead), 1), N_IN)), np.zeros(W_SHARED + 2 * len(th) + 64),
                    np.zeros((N_SMAT, 3, 3)), np.zeros((2, 7, 3)))
 
     def arrays(self) -> tuple:
@@ -223,20 +227,22 @@ def _initialise(fs, P, acc, ring, featq, cfg, mats, z, complete, out):
 
 
 @njit(cache=True)
-def _predict(x, P, cmd, cfg, mats, theta, w, smat, sig):
-    """One prediction with commands ``cmd``; ``w`` (>= hidden floats), ``smat`` (>= 4), ``sig`` (2, 7, 3) scratch."""
+def _predict(x, P, cmd, hist, cfg, mats, theta, w, smat, sig):
+    """One prediction with commands ``cmd`` (``hist`` the ones before them); ``w`` (>= hidden + 2 N_IN floats),
+    ``smat`` (>= 4), ``sig`` (2, 7, 3) scratch."""
     dt = cfg[C_DT]
     if cfg[C_METHOD] == UKF_MLP:
-        pedal = (cmd[0] - cmd[1] + 1.0) * 0.5
         steer = cmd[2]
         hidden = int(cfg[C_HIDDEN])
+        feats = w[hidden + N_IN:hidden + 2 * N_IN]
+        command_inputs(cmd, hist, feats)
         norm = cfg[C_NORM:C_NORM + NORM_SIZE]
         yaw = cfg[C_YAW:C_YAW + 3]
         lead = cfg[C_LEAD]
         sig0 = sig[0]
         sig_f = sig[1]
         sigma_points(x, P, cfg[C_LAM], sig0, smat[0], smat[1], smat[2])
-        learned_transition_points(sig0, sig_f, pedal, steer, theta, hidden, norm, yaw, dt, lead, w[:hidden])
+        learned_transition_points(sig0, sig_f, feats, steer, theta, hidden, norm, yaw, dt, lead, w[:hidden + N_IN])
         unscented_transform(sig_f, cfg[C_WM:C_WM + 7], cfg[C_WC:C_WC + 7], mats[M_Q], x, P)
     else:
         F = smat[0]
@@ -296,7 +302,9 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
         fs[F_T] = t
         for i in range(3):
             cmd[i] = new_cmd[i]
-        _push_features(fs, featq, cmd, z, n_avail == 3 and cmd_ok)
+            for m in range(HIST_ROWS):  # no history yet: these commands stand in for the earlier ones
+                fs[F_HIST + 3 * m + i] = new_cmd[i]
+        _push_features(fs, featq, cmd, fs[F_HIST:F_HIST + 3 * HIST_ROWS], z, n_avail == 3 and cmd_ok)
         return
 
     dt = cfg[C_DT]
@@ -307,7 +315,8 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
     if nsteps > 1:
         fs[F_FCOUNT] = 0.0
     for _ in range(nsteps):
-        _predict(x, P, cmd, cfg, mats, theta, work[W_SHARED:], smat[S_PRED:], sig)
+        _predict(x, P, cmd, fs[F_HIST:F_HIST + 3 * HIST_ROWS], cfg, mats, theta, work[W_SHARED:], smat[S_PRED:],
+                 sig)
 
     gated = 0
     if n_avail > 0:
@@ -375,28 +384,33 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
                 x[i] = -lim
     else:
         _initialise(fs, P, acc, ring, featq, cfg, mats, z, n_avail == 3, out)
+    if MAX_LAG > 0:  # the command history moves on by one sample: row 0 = the commands just used
+        for m in range(HIST_ROWS - 1, 0, -1):
+            for i in range(3):
+                fs[F_HIST + 3 * m + i] = fs[F_HIST + 3 * (m - 1) + i]
+        for i in range(3):
+            fs[F_HIST + i] = cmd[i]
     for i in range(3):
         if fs[F_INIT] != 0.0:
             out[O_X + i] = x[i]
         cmd[i] = new_cmd[i]
     fs[F_T] = t
-    _push_features(fs, featq, cmd, z, n_avail == 3 and cmd_ok and gated == 0)
+    _push_features(fs, featq, cmd, fs[F_HIST:F_HIST + 3 * HIST_ROWS], z, n_avail == 3 and cmd_ok and gated == 0)
 
 
 @njit(cache=True)
-def _push_features(fs, featq, cmd, z, complete):
-    """Remember this sample's MLP inputs for the adaptation pair ``lead`` samples later."""
+def _push_features(fs, featq, cmd, hist, z, complete):
+    """Remember this sample's MLP inputs (its commands ``cmd``, the earlier ones ``hist``, its readings ``z``)
+    for the adaptation pair ``lead`` samples later."""
     if not complete:
         fs[F_FCOUNT] = 0.0
         return
     lead = featq.shape[0]
     head = int(fs[F_FHEAD])
     row = featq[head]
-    row[0] = (cmd[0] - cmd[1] + 1.0) * 0.5
-    row[1] = cmd[2]
-    row[2] = z[0]
-    row[3] = z[1]
-    row[4] = z[2]
+    command_inputs(cmd, hist, row)
+    for c in range(STATE_INPUTS.shape[0]):
+        row[STATE_INPUTS[c]] = z[STATE_COLUMN[c]]
     fs[F_FHEAD] = (head + 1) % lead
     fs[F_FCOUNT] = min(fs[F_FCOUNT] + 1.0, float(lead))
 

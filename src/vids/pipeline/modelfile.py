@@ -481,9 +481,11 @@ def _build(src, header, arrays) -> Model:
         _fail(src, f"sample_rate_hz {rate!r} does not match sample_interval {dt!r} ({1 / dt:.6g} Hz)")
     nzh = header["normalisation"]
     nz = Normaliser(
-        _finite_vector(src, nzh["input_mean"], 5, "input_mean"), _finite_vector(src, nzh["input_scale"], 5, "input_scale"),
+        _finite_vector(src, nzh["input_mean"], len(FEATURES), "input_mean"),
+        _finite_vector(src, nzh["input_scale"], len(FEATURES), "input_scale"),
         _number(src, nzh, "target_mean"), _number(src, nzh, "target_scale", positive=True),
-        _finite_vector(src, nzh["input_low"], 5, "input_low"), _finite_vector(src, nzh["input_high"], 5, "input_high"))
+        _finite_vector(src, nzh["input_low"], len(FEATURES), "input_low"),
+        _finite_vector(src, nzh["input_high"], len(FEATURES), "input_high"))
     if np.any(nz.input_scale <= 0) or np.any(nz.input_low > nz.input_high):
         _fail(src, "normalisation scales must be positive and low <= high")
     window = header["window"]

@@ -288,7 +288,9 @@ def _toy_model():
     from vids.model.yaw import YawModel
     from vids.pipeline.model import MethodFit, Model
 
-    nz = Normaliser(np.zeros(5), np.ones(5), 0.0, 1.0, np.full(5, -50.0), np.full(5, 50.0))
+    from vids.model.inputs import N_IN
+
+    nz = Normaliser(np.zeros(N_IN), np.ones(N_IN), 0.0, 1.0, np.full(N_IN, -50.0), np.full(N_IN, 50.0))
     fit = MethodFit(np.diag([1e-3, 1e-5, 1e-2]), np.diag([1e-3, 1e-5, 1e-3]), np.diag([1e-3, 1e-5, 1e-3]), 5.0)
     return Model(0.05, 1, np.zeros(n_params(20)), 20, nz, YawModel(0.8, 0.05, 0.0), PhysicsModel(3.0, 6.0, 0.2),
                  {"ukf-mlp": fit, "kf-physics": fit})

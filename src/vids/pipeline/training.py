@@ -52,6 +52,7 @@ from vids.pipeline import kernel as K
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
 from vids.model.coverage import coverage
+from vids.model.inputs import I_ACCEL, I_SPEED, I_STEER, I_YAW
 from vids.pipeline.alarms import ALARM_TESTS
 from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
@@ -212,21 +213,24 @@ def _common_interval(loaded) -> float:
     return float(np.median(dts))
 
 
+_STATE = [I_SPEED, I_YAW, I_ACCEL]
+
+
 def _learned_errors(pairs: Pairs, theta, hidden, nz: Normaliser, yaw: YawModel, dt: float, lead: int):
     x, f = pairs.inputs, pairs.future
     a_lead = nz.untarget(predict(theta, hidden, nz.inputs(x)))
     pred = np.column_stack([
-        x[:, 2] + dt * x[:, 4],
-        yaw.predict(x[:, 3], x[:, 2], x[:, 1]),
-        x[:, 4] + (a_lead - x[:, 4]) / lead,
+        x[:, I_SPEED] + dt * x[:, I_ACCEL],
+        yaw.predict(x[:, I_YAW], x[:, I_SPEED], x[:, I_STEER]),
+        x[:, I_ACCEL] + (a_lead - x[:, I_ACCEL]) / lead,
     ])
-    return f[:, 2:5] - pred
+    return f[:, _STATE] - pred
 
 
 def _physics_errors(pairs: Pairs, throttle, brake, phys: PhysicsModel, dt: float):
     x, f = pairs.inputs, pairs.future
-    pred = np.column_stack([x[:, 2] + dt * x[:, 4], x[:, 3], phys.predict_accel(throttle, brake)])
-    return f[:, 2:5] - pred
+    pred = np.column_stack([x[:, I_SPEED] + dt * x[:, I_ACCEL], x[:, I_YAW], phys.predict_accel(throttle, brake)])
+    return f[:, _STATE] - pred
 
 
 def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_PROFILE, **config) -> Model:
@@ -315,8 +319,8 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
 
     tr1 = Pairs.concat([p.select(m) for p, m in zip(one_step, masks1)])
     cm1 = np.concatenate([c[m] for c, m in zip(cmds, masks1)])
-    yaw = YawModel.fit(tr1.inputs[:, 2], tr1.inputs[:, 1], tr1.inputs[:, 3], tr1.future[:, 3])
-    phys = PhysicsModel.fit(cm1[:, 0], cm1[:, 1], tr1.future[:, 4])
+    yaw = YawModel.fit(tr1.inputs[:, I_SPEED], tr1.inputs[:, I_STEER], tr1.inputs[:, I_YAW], tr1.future[:, I_YAW])
+    phys = PhysicsModel.fit(cm1[:, 0], cm1[:, 1], tr1.future[:, I_ACCEL])
     R = measurement_covariance(pieces)
     q_ukf = process_covariance(_learned_errors(tr1, fit.theta, fit.hidden, nz, yaw, dt, lead), R, dt, yaw.alpha)
     q_kf = process_covariance(_physics_errors(tr1, cm1[:, 0], cm1[:, 1], phys, dt), R, dt, 1.0)
