@@ -9,6 +9,7 @@ import pytest
 
 from _plant import drive, trained_model
 from vids.model.features import unified_pedal
+from vids.model.inputs import INPUTS, MAX_LAG
 from vids.model.transition import LearnedDynamics, PhysicsDynamics
 from vids.pipeline import kernel as K
 
@@ -28,14 +29,15 @@ def _run_filterpy_ukf(model, tr):
     fit = model.methods["ukf-mlp"]
     pts = MerweScaledSigmaPoints(3, alpha=model.points.alpha, beta=model.points.beta, kappa=model.points.kappa_)
     ukf = UnscentedKalmanFilter(3, 3, model.sample_interval, hx=lambda x: x,
-                                fx=lambda x, dt, T, B, S: dyn.transition(x, T, B, S, dt), points=pts)
+                                fx=lambda x, dt, T, B, S, H: dyn.transition(x, T, B, S, dt, H), points=pts)
     ukf.Q, ukf.R = fit.process_noise.copy(), fit.measurement_noise.copy()
     z = tr[["speed", "yaw_rate", "accel"]].to_numpy()
     c = tr[["throttle", "brake", "steer"]].to_numpy()
     ukf.x, ukf.P = z[0].copy(), fit.initial_cov.copy()
     res, nis, post = [np.zeros(3)], [0.0], [z[0].copy()]
     for k in range(1, len(z)):
-        ukf.predict(T=c[k - 1, 0], B=c[k - 1, 1], S=c[k - 1, 2])
+        history = [c[max(k - 1 - m, 0)] for m in range(1, MAX_LAG + 1)]  # for inputs with a lag (vids.model.inputs)
+        ukf.predict(T=c[k - 1, 0], B=c[k - 1, 1], S=c[k - 1, 2], H=history)
         ukf.update(z[k])
         res.append(ukf.y.copy())
         nis.append(float(ukf.y @ ukf.SI @ ukf.y))
@@ -91,7 +93,9 @@ def test_learned_transition_matches_numpy_formula():
     from vids.model.mlp import predict
 
     x = np.array([12.0, 0.05, 0.4])
-    feats = np.array([[float(unified_pedal(0.3, 0.0)), 0.1, *x]])
+    value = {"pedal": float(unified_pedal(0.3, 0.0)), "throttle": 0.3, "brake": 0.0, "steer": 0.1,
+             "speed": x[0], "yaw_rate": x[1], "accel": x[2]}
+    feats = np.array([[value[i.source] for i in INPUTS]])  # no history: lagged inputs take these commands
     a = model.normaliser.untarget(predict(model.theta, model.hidden, model.normaliser.inputs(feats)))[0]
     nxt = dyn.transition(x, 0.3, 0.0, 0.1, 0.05)
     assert nxt[0] == pytest.approx(12.0 + 0.05 * 0.4)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from vids.model.inputs import N_IN
 from vids.model.mlp import (
     MlpConfig, adam_update, fit_mlp, init_params, mlp_accumulate_grad, mlp_forward, mse, n_params, predict,
 )
@@ -10,7 +11,7 @@ from vids.model.mlp import (
 
 def _data(n=600, seed=0):
     rng = np.random.default_rng(seed)
-    z = rng.normal(size=(n, 5))
+    z = rng.normal(size=(n, N_IN))
     y = np.tanh(z[:, 0]) - 0.3 * z[:, 1] * z[:, 2] + 0.5 * z[:, 4] + 0.05 * rng.normal(size=n)
     return z, y
 
@@ -18,17 +19,17 @@ def _data(n=600, seed=0):
 def test_forward_matches_numpy():
     rng = np.random.default_rng(1)
     theta = init_params(20, rng)
-    z = rng.normal(size=(50, 5))
+    z = rng.normal(size=(50, N_IN))
     ref = predict(theta, 20, z)
     got = np.array([mlp_forward(theta, 20, row) for row in z])
     np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13)
-    assert len(theta) == n_params(20) == 141
+    assert len(theta) == n_params(20) == (N_IN + 2) * 20 + 1  # 141 for the paper's five inputs
 
 
 def test_gradient_matches_finite_differences():
     rng = np.random.default_rng(2)
     theta = init_params(7, rng)
-    z, target = rng.normal(size=5), 0.3
+    z, target = rng.normal(size=N_IN), 0.3
     g = np.zeros_like(theta)
     mlp_accumulate_grad(theta, 7, z, target, 1.0, g, np.empty(7))
     num = np.empty_like(theta)

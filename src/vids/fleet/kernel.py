@@ -29,6 +29,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from vids.model.inputs import N_IN
 from vids.pipeline import kernel as K
 
 
@@ -104,7 +105,7 @@ def _run_fleet(arena, start, size, samples, at, out):
               arena[a[3]:a[3] + z[3]].reshape((z[3] // 3, 3)),
               arena[a[4]:a[4] + z[4]],
               arena[a[5]:a[5] + z[5]],
-              arena[a[6]:a[6] + z[6]].reshape((z[6] // 5, 5)),
+              arena[a[6]:a[6] + z[6]].reshape((z[6] // N_IN, N_IN)),
               arena[a[7]:a[7] + z[7]],
               arena[a[8]:a[8] + z[8]].reshape((z[8] // 9, 3, 3)),
               arena[a[9]:a[9] + z[9]].reshape((2, 7, 3)),

@@ -188,12 +188,16 @@ class LearnedDynamics:
     yaw: YawModel
     lead: int = 1
 
-    def transition(self, state, throttle, brake, steer, dt):
-        """One step; an input with a lag takes these commands too (a single step has no history)."""
+    def transition(self, state, throttle, brake, steer, dt, history=()):
+        """One step with these commands; ``history``: the earlier ``(throttle, brake, steer)``, the most recent
+        first, for inputs with a lag (where it is shorter than their lag, its oldest row, or these commands,
+        stand in, as in the kernel)."""
         out = np.empty(3)
         cmd = np.array([throttle, brake, steer], dtype=float)
+        rows = [np.asarray(h, dtype=float) for h in history][:MAX_LAG] or [cmd]
+        rows += [rows[-1]] * (max(MAX_LAG, 1) - len(rows))
         feats = np.empty(N_IN)
-        command_inputs(cmd, np.tile(cmd, max(MAX_LAG, 1)), feats)
+        command_inputs(cmd, np.concatenate(rows), feats)
         learned_transition(np.asarray(state, float), feats, float(steer), self.theta, self.hidden,
                            norm_array(self.normaliser), self.yaw.to_array(), float(dt), float(self.lead),
                            np.empty(N_IN), out)
