@@ -95,7 +95,7 @@ def test_the_kernel_config_is_packed_from_named_fields_each_of_its_declared_size
         K.pack_cfg(**{k: v for k, v in fields.items() if k != "t2"})
     with pytest.raises(ValueError, match="unknown fields gain"):
         K.pack_cfg(**fields, gain=1.0)
-    with pytest.raises(ValueError, match="field norm has 21 values, the kernel takes 22"):
+    with pytest.raises(ValueError, match=f"field norm has {K.NORM_SIZE - 1} values, the kernel takes {K.NORM_SIZE}"):
         K.pack_cfg(**{**fields, "norm": fields["norm"][:-1]})
 
 

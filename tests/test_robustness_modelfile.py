@@ -29,6 +29,7 @@ from hypothesis import strategies as st
 from _plant import drive, trained_model
 import vids
 from vids.errors import ModelFileError
+from vids.model.inputs import N_IN
 
 pytestmark = pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisWarning")  # big reprs of files
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -240,7 +241,7 @@ def _edit(header, dotted: str, value):
     ("gamma", -0.1, "gamma"),
     ("sample_interval", 0.0, "sample_interval"),
     ("max_gap", -1.0, "max_gap"),
-    ("normalisation.input_scale", [1.0, 1.0, 0.0, 1.0, 1.0], "normalisation"),
+    ("normalisation.input_scale", [1.0, 1.0, 0.0] + [1.0] * (N_IN - 3), "normalisation"),
     ("W_r2", [[1.0, 0.0], [0.0, 1.0]], "W_r2"),
     ("training_columns", ["t", "throttle", "brake", "steer", "speed", "yaw_rate", "lateral_accel"], "column"),
     ("features", ["a", "b", "c", "d", "e"], "feature"),
