@@ -17,12 +17,12 @@ previous sample's pedal.  Models trained with another declaration do not load (t
 ``features`` differ).  Where fewer than ``lag`` samples precede the input sample (a drive's first
 samples, after a reset), the earliest commands stand in, in training and in the kernel alike.
 
->>> FEATURES
-('pedal', 'steer', 'speed', 'yaw_rate', 'accel')
->>> N_IN, MAX_LAG, CMD_INPUTS.tolist(), STATE_INPUTS.tolist(), STATE_COLUMN.tolist()
-(5, 0, [0, 1], [2, 3, 4], [0, 1, 2])
->>> (I_PEDAL, I_STEER, I_SPEED, I_YAW, I_ACCEL)
-(0, 1, 2, 3, 4)
+The paper's five come first (by default they are all):
+
+>>> FEATURES[:5], [FEATURES[i] for i in (I_PEDAL, I_STEER, I_SPEED, I_YAW, I_ACCEL)] == list(REQUIRED)
+(('pedal', 'steer', 'speed', 'yaw_rate', 'accel'), True)
+>>> N_IN == len(FEATURES) == len(CMD_INPUTS) + len(STATE_INPUTS), STATE_COLUMN[:3].tolist()
+(True, [0, 1, 2])
 >>> command_value(0, 0.6, 0.2, 0.1), command_value(3, 0.6, 0.2, 0.1)
 (0.7, 0.1)
 """

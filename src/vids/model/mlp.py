@@ -18,7 +18,7 @@ Examples
 --------
 >>> import numpy as np
 >>> rng = np.random.default_rng(0)
->>> z = rng.normal(size=(400, 5)); y = np.tanh(z[:, 0]) + 0.5 * z[:, 4]
+>>> z = rng.normal(size=(400, N_IN)); y = np.tanh(z[:, 0]) + 0.5 * z[:, 4]
 >>> fit = fit_mlp(z[:320], y[:320], z[320:], y[320:], np.random.default_rng(1), MlpConfig(max_epochs=100))
 >>> fit.report.val_loss < 0.1 * float(np.var(y[320:]))
 True
