@@ -17,7 +17,9 @@ One step at time ``t`` with commands and readings:
    the adaptation history are emptied, ``reset`` is set (a sample without all
    three readings cannot initialise; the next one tries again).
 2. Otherwise ``round(gap / dt)`` predictions with the previous sample's commands
-   (held across missing samples; ``bridged`` counts the extra ones), then
+   (held across missing samples; ``bridged`` counts the extra ones; the MLP's inputs as
+   :mod:`vids.model.inputs` declares them, a lagged command input from the command history
+   ``hist``, which a (re)initialisation fills with the first commands), then
    innovation gating when a gate is set (:func:`vids.estimate.gating.innovation_gate`:
    a present reading more than ``gate`` standard deviations from the
    prediction is left out of this update, for up to ``gate_release`` samples
