@@ -45,3 +45,35 @@ def test_training_keeps_the_report_with_the_model():
     cov = trained_model().training["coverage"]
     assert cov["speed_bands"] == list(SPEED_BANDS) and isinstance(cov["gaps"], list)
     assert np.isclose(sum(cov["seconds"]), 3 * 150.0, atol=1.0)
+
+
+def _never_brakes_at_speed(tr):
+    """The same drive with every brake above 5 m/s lifted: a training driver who slows on the throttle alone."""
+    tr = tr.copy()
+    tr.loc[tr["speed"] > 5.0, "brake"] = 0.0
+    return tr
+
+
+def test_the_tests_abstain_where_the_training_never_pressed_that_pedal_and_stream_agrees(tmp_path):
+    """Trained without a brake above 5 m/s, the model abstains (``coverage_gap``, no alarm) while the driver
+    brakes at speed and for 1 s after; streaming gives the same verdicts; the model file keeps the gaps."""
+    import vids
+
+    drives = [_never_brakes_at_speed(simulate(p, 240.0, 1000 + i, vehicle="sedan"))
+              for i, p in enumerate(("urban", "suburban"))]
+    model = vids.train(drives, seed=0, cross_calibrate=False)  # the default profile: coverage_abstain on
+    assert [(p, lo) for p, lo, _ in model.coverage_gaps] == [("brake", 5.0)]
+    drive = simulate("urban", 120.0, 77, vehicle="sedan")
+    braking = (drive["brake"].to_numpy() > PRESSED) & (drive["speed"].to_numpy() > 6.0)
+    assert braking.sum() > 20  # the new drive brakes at speed
+    v = model.detect(drive)
+    gap = v["coverage_gap"].to_numpy().astype(bool)
+    assert gap[braking].mean() > 0.9 and not v["alarm"].to_numpy()[gap].any()
+    assert not gap[(drive["brake"].to_numpy() == 0) & (drive["throttle"].to_numpy() > 0.05)][:20].all()
+    mon = model.monitor()
+    stream = np.array([mon.step(r).alarm for r in drive.to_dict("records")])
+    assert np.array_equal(stream, v["alarm"].to_numpy().astype(bool))
+    path = tmp_path / "m.vids"
+    model.save(path)
+    assert vids.load_model(path).coverage_gaps == model.coverage_gaps
+    assert trained_model(profile="paper").coverage_gaps == ()

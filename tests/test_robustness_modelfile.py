@@ -258,6 +258,10 @@ def _edit(header, dotted: str, value):
     ("alarm_tests", {"step": {"threshold": -1.0}}, "step test takes one positive threshold"),
     ("alarm_tests", {"step": {"threshold": 1.0, "window": 3}}, "step test takes one positive threshold"),
     ("alarm_tests", {"step": 2.0}, "alarm test 'step'"),
+    ("coverage_gaps", [["clutch", 0.0, 5.0]], "coverage_gaps"),
+    ("coverage_gaps", [["brake", 10.0, 5.0]], "coverage_gaps"),
+    ("coverage_gaps", [["brake", True, None]], "coverage_gaps"),
+    ("coverage_gaps", {"brake": [5.0, None]}, "coverage_gaps"),
 ])
 def test_edited_header_is_a_model_file_error(saved, tmp_path, field, value, words):
     _, header, blob, _ = saved

@@ -17,6 +17,8 @@ SWITCHES = {
     "lateral": "the lateral response test on the yaw rate from the steering",
     "cross_calibrate": "cross-fitted thresholds",
     "response_gear": "the gear as an input of the command-response model, when the logs have it",
+    "coverage_abstain": "the pedal-based tests abstain where the training drives never pressed that pedal at "
+                        "that speed",
 }
 SWITCHES.update({name: test.description for name, test in ALARM_TESTS.items()})  # the alarm tests' own
 

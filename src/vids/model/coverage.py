@@ -40,7 +40,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 #: speed bands (m/s): ``[edges[i], edges[i + 1])``, the last one open
 SPEED_BANDS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0)
@@ -81,7 +80,12 @@ class Coverage:
     def to_dict(self) -> dict:
         return {"speed_bands": list(self.edges), "seconds": [round(s, 2) for s in self.seconds],
                 "pressed_seconds": {p: [round(s, 2) for s in v] for p, v in self.pressed.items()},
-                "gaps": self.warnings()}
+                "gaps": self.warnings(),
+                "gap_ranges": [[p, lo, hi if np.isfinite(hi) else None] for p, lo, hi in self.ranges()]}
+
+    def ranges(self) -> tuple:
+        """``(pedal, low, high)`` of every gap (``high`` inf for the last band): :func:`gap_mask`'s input."""
+        return tuple((g.pedal, g.low, g.high) for g in self.gaps)
 
     def warnings(self) -> list[str]:
         """One line per gap, saying what it does and what fixes it."""
@@ -128,3 +132,45 @@ def _gaps(pedal: str, edges, seconds, used) -> list[Gap]:
                            float(sum(seconds[lo:hi + 1])), float(sum(used[lo:hi + 1]))))
         run = []
     return out
+
+
+#: after a pedal is released the command-response model still sees it in its command history for this
+#: long (s; :data:`vids.model.response.LAG_BINS`): the tests abstain that much longer
+HOLD_S = 1.0
+
+
+def gap_mask(ranges, throttle, brake, speed, hold: int) -> np.ndarray:
+    """Samples where a pedal pressed in one of the ``ranges`` (:meth:`Coverage.ranges`) at the filter's
+    ``speed``, or up to ``hold`` samples before, asks the models for what training never showed them.
+
+    >>> gap_mask((("brake", 5.0, 40.0),), np.zeros(6), np.r_[0, 0.2, 0, 0, 0, 0.2], np.r_[9, 9, 9, 9, 9, 3], 2)
+    array([False,  True,  True,  True, False, False])
+    """
+    v = np.abs(np.asarray(speed, dtype=float))
+    raw = np.zeros(len(v), dtype=bool)
+    for pedal, lo, hi in ranges:
+        x = np.nan_to_num(np.asarray(throttle if pedal == "throttle" else brake, dtype=float))
+        raw |= (x > PRESSED) & (v >= lo) & (v < hi)
+    if not raw.any():
+        return raw
+    k = np.arange(len(raw))
+    last = np.maximum.accumulate(np.where(raw, k, -(10 ** 12)))
+    return (k - last) <= hold
+
+
+class GapStream:
+    """:func:`gap_mask` sample by sample (the same rule: a test shows they agree)."""
+
+    def __init__(self, ranges, hold: int):
+        self._ranges = tuple(ranges)
+        self._hold = int(hold)
+        self._since = 10 ** 12
+
+    def reset(self) -> None:
+        self._since = 10 ** 12
+
+    def step(self, throttle: float, brake: float, speed: float) -> bool:
+        v = abs(speed)
+        hit = any((throttle if p == "throttle" else brake) > PRESSED and lo <= v < hi for p, lo, hi in self._ranges)
+        self._since = 0 if hit else self._since + 1
+        return self._since <= self._hold

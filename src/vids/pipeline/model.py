@@ -141,6 +141,9 @@ class Model:
     stuck_limits: tuple = ()
     #: the alarm tests that are on (:mod:`vids.pipeline.alarms`): name -> their calibrated parameters
     alarm_tests: Mapping = field(default_factory=dict)
+    #: where the training drives never pressed a pedal, ``(pedal, low, high)`` m/s: the pedal-based tests
+    #: abstain there (:mod:`vids.model.coverage`; empty when off)
+    coverage_gaps: tuple = ()
     #: driving torque (N m) above which a released pedal means automatic drive (:mod:`vids.detect.automatic`;
     #: inf when off or the training logs had no motor torque)
     automatic_torque: float = float("inf")
@@ -336,6 +339,17 @@ class Model:
         only with the accelerator released, and is seen by the tests on the readings."""
         return self.stopping(trace, np.fmin(speed, trace["speed"].to_numpy(dtype=np.float64)), method,
                              braked=False)
+
+    def coverage_gap(self, trace: pd.DataFrame, speed: np.ndarray, method: str = DEFAULT_METHOD):
+        """Where a pedal pressed at the filter's ``speed`` lies in a gap of the training coverage
+        (:func:`vids.model.coverage.gap_mask`) for ``method`` (learned estimator only), or None (off)."""
+        if method != "ukf-mlp" or not self.coverage_gaps:
+            return None
+        from vids.model.coverage import HOLD_S, gap_mask
+
+        return gap_mask(self.coverage_gaps, trace["throttle"].to_numpy(dtype=np.float64),
+                        trace["brake"].to_numpy(dtype=np.float64), speed,
+                        seconds_to_samples(HOLD_S, self.sample_interval))
 
     def unseen_brake_for(self, method: str = DEFAULT_METHOD) -> bool:
         """Whether the unseen-brake rule (:mod:`vids.detect.unseen_brake`) applies for ``method``: on, the

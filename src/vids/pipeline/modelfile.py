@@ -159,6 +159,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "stop_speed": model.stop_speed if model.stop_speed > 0 else None,
         "unseen_brake": bool(model.unseen_brake),
         "alarm_tests": {name: dict(params) for name, params in model.alarm_tests.items()},
+        "coverage_gaps": [[p, lo, hi if math.isfinite(hi) else None] for p, lo, hi in model.coverage_gaps],
         "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},
         "arrays_sha256": arrays_sha256,
@@ -174,6 +175,20 @@ def _response_header(model: Model, lateral: bool = False):
             "bins": r.bins.tolist(), "n_gears": r.n_gears, "hidden_mean": r.hidden_mean,
             "hidden_scale": r.hidden_scale, "target": r.target.tolist(), "command": r.command,
             **{k: getattr(r, k).tolist() for k in _RESPONSE_VECTORS}}
+
+
+def _coverage_gaps(src, header) -> tuple:
+    """The training coverage's gaps (:mod:`vids.model.coverage`): ``[pedal, low, high or null]`` each."""
+    gaps = header.get("coverage_gaps", [])
+    ok = isinstance(gaps, list) and all(
+        isinstance(g, list) and len(g) == 3 and g[0] in ("throttle", "brake")
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in g[1:2])
+        and (g[2] is None or (isinstance(g[2], (int, float)) and not isinstance(g[2], bool)))
+        and math.isfinite(g[1]) and g[1] >= 0 and (g[2] is None or (math.isfinite(g[2]) and g[2] > g[1]))
+        for g in gaps)
+    if not ok:
+        _fail(src, f"coverage_gaps must be a list of [pedal, low, high or null] with 0 <= low < high, got {gaps!r}")
+    return tuple((g[0], float(g[1]), float("inf") if g[2] is None else float(g[2])) for g in gaps)
 
 
 def _alarm_tests(src, header) -> dict:
@@ -569,7 +584,7 @@ def _build(src, header, arrays) -> Model:
                  response=response, response_config=response_config, response_threshold=response_h,
                  kinematic_threshold=_kinematic(src, header), lateral=lateral, lateral_threshold=lateral_h,
                  stuck_limits=_stuck(src, header),
-                 alarm_tests=_alarm_tests(src, header),
+                 alarm_tests=_alarm_tests(src, header), coverage_gaps=_coverage_gaps(src, header),
                  automatic_torque=_positive_or_off(src, header, "automatic_torque"),
                  stop_speed=_off_zero(_positive_or_off(src, header, "stop_speed")),
                  unseen_brake=_flag(src, header, "unseen_brake"),

@@ -132,6 +132,12 @@ class Monitor:
         self._auto_samples = automatic_hold(model.sample_interval)
         self._auto = new_auto_state()
         self._stop_speed = float(model.stop_speed) if method == "ukf-mlp" else 0.0
+        self._gap = None
+        if method == "ukf-mlp" and model.coverage_gaps:
+            from vids.model.coverage import HOLD_S, GapStream
+            from vids.model.features import seconds_to_samples
+
+            self._gap = GapStream(model.coverage_gaps, seconds_to_samples(HOLD_S, model.sample_interval))
         self._unseen = model.unseen_brake_for(method)
         self._unseen_ring, self._unseen_state = new_unseen_state(model.detector.window)
         self._w_accel = float(model.detector.w1[2])
@@ -176,6 +182,8 @@ class Monitor:
         self._iso_state[:] = 0.0
         self._stuck[:] = np.nan
         self._auto[:] = new_auto_state()
+        if self._gap is not None:
+            self._gap.reset()
         self._unseen_ring[:] = 0.0
         self._unseen_state[:] = 0.0
         for stream in self._alarm_streams:
@@ -223,6 +231,8 @@ class Monitor:
                                   *self._auto_samples)
         stopped = self._stop_speed > 0.0 and stopping(values[0], values[1], o[K.O_X], self._stop_speed)
         abstain = auto or stopped
+        if self._gap is not None:  # a pedal where the training drives never pressed it (as in batch)
+            abstain = self._gap.step(values[0], values[1], o[K.O_X]) or abstain
         if abstain:
             alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
         page = 0.0

@@ -49,6 +49,8 @@ A profile is a named set of training keywords; keywords given to
     with driving torque (cruise control) pauses the pedal-based tests until the accelerator is pressed;
   * coming to a stop (:mod:`vids.detect.standstill`): with neither pedal pressed below 1 m/s, or
     standing (below 0.15 m/s) with the accelerator released, the pedal-based tests abstain;
+  * a pedal where the training drives never pressed it at that speed (:mod:`vids.model.coverage`):
+    the pedal-based tests abstain while it is pressed and for 1 s after (``coverage_abstain``);
   * the unseen brake (:mod:`vids.detect.unseen_brake`): without a brake channel, a released pedal's
     deceleration beyond the prediction (a negative acceleration innovation) is left out of the window
     and Page tests: the driver may be braking;
@@ -107,7 +109,7 @@ PROFILES: dict[str, Profile] = {
                           "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
                           "kinematic": True, "lateral": True, "stuck": True, "step": True, "automatic": True, "blocked": True,
-                          "standstill": True, "unseen_brake": True,
+                          "standstill": True, "unseen_brake": True, "coverage_abstain": True,
                       }),
 }
 

@@ -93,7 +93,7 @@ _KEYS = {
     "stuck": ("kinematic", None), "automatic": ("kinematic", None),
     "standstill": ("kinematic", None), "response_gear": ("kinematic", None),
     "unseen_brake": ("kinematic", None),
-    "blocked": ("kinematic", None),
+    "blocked": ("kinematic", None), "coverage_abstain": ("kinematic", None),
     **{name: ("kinematic", None) for name in ALARM_TESTS},  # each alarm test's switch (vids.pipeline.alarms)
 }
 
@@ -402,6 +402,8 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         "coverage": cover.to_dict(),
     }
     model = replace(model.with_thresholds(**thresholds), training=training)
+    if settings.get("coverage_abstain"):  # the pedal-based tests abstain where the models would extrapolate
+        model = replace(model, coverage_gaps=cover.ranges())
     if settings.get("cross_calibrate"):
         from vids.pipeline.crosscal import cross_calibrated
 

@@ -4,8 +4,9 @@ One step after the kernel, shared by :meth:`vids.pipeline.model.Model.detect` an
 (:mod:`vids.fleet`); :class:`vids.pipeline.monitor.Monitor` runs the same tests sample by sample
 (a test shows they agree bit for bit).  In order: without a brake channel, the unseen brake
 (:mod:`vids.detect.unseen_brake`) takes a released pedal's negative acceleration innovation out of the
-window and Page tests; automatic drive (:mod:`vids.detect.automatic`)
-and coming to a stop (:mod:`vids.detect.standstill`) mask the window test, restart the Page
+window and Page tests; automatic drive (:mod:`vids.detect.automatic`), coming to a stop
+(:mod:`vids.detect.standstill`) and a pedal in a gap of the training coverage (:mod:`vids.model.coverage`)
+mask the window test, restart the Page
 test and pause the command-response test; the Page CUSUM on the acceleration innovation
 (:mod:`vids.detect.page`); the command-response and lateral tests (:mod:`vids.pipeline.response`);
 the alarm tests of :mod:`vids.pipeline.alarms` (the step test, :mod:`vids.detect.step`); the suspect rule with the kinematic test
@@ -45,6 +46,10 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     if stop is not None:
         table["stopping"] = stop.astype(np.int8)
     abstain = auto if stop is None else (stop if auto is None else auto | stop)
+    gap = model.coverage_gap(trace, out[:, K.O_X], method)
+    if gap is not None:  # a pedal where the training drives never pressed it: the models would extrapolate
+        table["coverage_gap"] = gap.astype(np.int8)
+        abstain = gap if abstain is None else (abstain | gap)
     if abstain is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
         table["alarm"] = (table["alarm"].to_numpy() & ~abstain).astype(np.int8)
         restart = restart | abstain
