@@ -69,7 +69,10 @@ def test_the_tests_abstain_where_the_training_never_pressed_that_pedal_and_strea
     v = model.detect(drive)
     gap = v["coverage_gap"].to_numpy().astype(bool)
     assert gap[braking].mean() > 0.9 and not v["alarm"].to_numpy()[gap].any()
-    assert not gap[(drive["brake"].to_numpy() == 0) & (drive["throttle"].to_numpy() > 0.05)][:20].all()
+    # and nowhere else: more than the hold (1 s) after any brake at speed, the tests judge again
+    pressed = (drive["brake"].to_numpy() > PRESSED) & (drive["speed"].to_numpy() > 4.5)  # the filter's speed ~
+    near = np.convolve(pressed.astype(float), np.ones(21), mode="full")[:len(pressed)] > 0
+    assert not gap[~near].any() and (~near).sum() > 1000
     mon = model.monitor()
     stream = np.array([mon.step(r).alarm for r in drive.to_dict("records")])
     assert np.array_equal(stream, v["alarm"].to_numpy().astype(bool))

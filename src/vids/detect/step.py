@@ -84,9 +84,6 @@ class StepTest:
     name = "step"
     description = "the step test: the kinematic check over 0.3 s, for a reading that jumps"
     methods = ("ukf-mlp",)
-    #: headroom over its calibration on the training drives (it is not cross-fitted): the kinematic test's
-    #: (training setting ``kinematic_headroom``)
-    headroom = 1.5
 
     @staticmethod
     def _settings(model, params):
@@ -99,15 +96,17 @@ class StepTest:
 
     def calibrate(self, data) -> dict:
         """:math:`|\\kappa - b|` at the short window over the attack-free segments, after their warm-up: the
-        false-alarms-per-hour rule, times the headroom, and never under the check's noise limit."""
+        false-alarms-per-hour rule, times the kinematic test's headroom (training setting
+        ``kinematic_headroom``; it is not cross-fitted), and never under the check's noise limit."""
         from vids.detect.isolate import kinematic_statistics
+        from vids.pipeline.readings import KINEMATIC_HEADROOM
         from vids.pipeline.response import WARMUP_S
 
         _, w, limit, _, _ = self._settings(data.model, {"threshold": np.inf})
         pieces = [kinematic_statistics(seg, resets, data.dt, w, limit)[warm:]
                   for seg, resets, warm in data.segments(WARMUP_S, least=w + 1)]
         cal = data.rule(pieces)
-        headroom = float(data.settings.get("kinematic_headroom", self.headroom))
+        headroom = float(data.settings.get("kinematic_headroom", KINEMATIC_HEADROOM))
         data.record["ukf-mlp/step"] = {**cal.to_dict(), "headroom": headroom}
         return {"threshold": float(max(headroom * cal.threshold, limit))}
 

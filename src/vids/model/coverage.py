@@ -6,15 +6,19 @@ driver never pressed a pedal it extrapolates, and its scale says nothing about h
 One case was measured: an electric car's training driver slowed down on regeneration alone and never
 braked above 5 m/s.  A light brake at 19 m/s in a new drive then made the car decelerate at 2.6 m/s^2
 where the model predicted 1.1, and every training seed raised a false alarm there (docs/results.md,
-"Round 9").  Checking the commands' envelope per speed band at detection time cost more detections
-than it saved.  So vids reports the gaps of the training data instead, where the user can fix them:
-with drives that cover them.
+"Round 9").  Checking every command feature's envelope per speed band at detection time cost more
+detections than it saved; this module looks only at the two pedals, and only at the bands the training
+drove without pressing them.
 
 :func:`coverage` counts, per speed band (:data:`SPEED_BANDS`, m/s), the seconds of attack-free
 driving, and the seconds with each pedal pressed (throttle over :data:`PRESSED`, the brake over
 :data:`PRESSED`).  A **gap** is a pedal pressed for less than :data:`MIN_USE_S` in a band where the
-car drove at least :data:`MIN_BAND_S`; neighbouring gap bands are reported as one range.  ``vids train`` prints each gap as a warning and stores the
-report in the model's training summary (``training["coverage"]``).
+car drove at least :data:`MIN_BAND_S`; neighbouring gap bands are reported as one range.  ``vids train``
+prints each gap as a warning and stores the report in the model's training summary
+(``training["coverage"]``).  In the default profile (``coverage_abstain``) the pedal-based tests also
+abstain there (:func:`gap_mask`, the verdict column ``coverage_gap``): while a pedal is pressed in one of
+its gaps and for :data:`HOLD_S` after, as they do in automatic drive and at a stop.  Training drives that
+cover the range remove the gap.
 
 Examples
 --------
@@ -40,6 +44,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from vids.model.response import LAG_BINS
 
 #: speed bands (m/s): ``[edges[i], edges[i + 1])``, the last one open
 SPEED_BANDS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0)
@@ -89,8 +95,9 @@ class Coverage:
 
     def warnings(self) -> list[str]:
         """One line per gap, saying what it does and what fixes it."""
-        return [g.describe() + f"; the command-response tests extrapolate where a driver presses the "
-                f"{g.pedal} there, and may raise false alarms; train on drives that do" for g in self.gaps]
+        return [g.describe() + f"; the models would extrapolate where a driver presses the {g.pedal} there, "
+                "so the default detector abstains there; train on drives that do to have it checked"
+                for g in self.gaps]
 
 
 def coverage(traces, dt: float, pedals=("throttle", "brake")) -> Coverage:
@@ -135,8 +142,8 @@ def _gaps(pedal: str, edges, seconds, used) -> list[Gap]:
 
 
 #: after a pedal is released the command-response model still sees it in its command history for this
-#: long (s; :data:`vids.model.response.LAG_BINS`): the tests abstain that much longer
-HOLD_S = 1.0
+#: long (s): the tests abstain that much longer
+HOLD_S = LAG_BINS[-1][1]
 
 
 def gap_mask(ranges, throttle, brake, speed, hold: int) -> np.ndarray:

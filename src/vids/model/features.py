@@ -125,15 +125,10 @@ def feature_matrix(trace: pd.DataFrame, segment: np.ndarray | None = None) -> np
     else:
         start = np.zeros(n, dtype=np.int64)
     throttle, brake = trace["throttle"].to_numpy(dtype=float), trace["brake"].to_numpy(dtype=float)
-    cols = []
-    for i in _inputs.INPUTS:
-        if i.source in _inputs.STATE_SOURCES:
-            cols.append(trace[i.source].to_numpy(dtype=float))
-            continue
-        value = {"pedal": lambda: unified_pedal(throttle, brake), "throttle": lambda: throttle,
-                 "brake": lambda: brake, "steer": lambda: trace["steer"].to_numpy(dtype=float)}[i.source]()
-        cols.append(value[np.maximum(rows - i.lag, start)] if i.lag else value)
-    return np.column_stack(cols)
+    source = {"pedal": unified_pedal(throttle, brake), "throttle": throttle, "brake": brake,
+              **{c: trace[c].to_numpy(dtype=float) for c in ("steer",) + _inputs.STATE_SOURCES}}
+    return np.column_stack([source[i.source][np.maximum(rows - i.lag, start)] if i.lag else source[i.source]
+                            for i in _inputs.INPUTS])
 
 
 def _running_median(x: np.ndarray, width: int) -> np.ndarray:
@@ -225,6 +220,17 @@ def segments(trace: pd.DataFrame, dt: float) -> np.ndarray:
     seg = np.cumsum(brk)
     seg[attack] = -1
     return seg
+
+
+def attack_free_pieces(trace: pd.DataFrame, dt: float, warm: int):
+    """Row indices of every attack-free, complete contiguous stretch (:func:`segments` over
+    :func:`usable_rows`) longer than ``warm + 1`` samples: what calibration runs a test over."""
+    ok = usable_rows(trace)
+    seg = segments(trace, dt)
+    for s in np.unique(seg[ok]):
+        rows = np.flatnonzero(seg == s)
+        if len(rows) > warm + 1:
+            yield rows
 
 
 def supervised_pairs(trace: pd.DataFrame, dt: float, lead: int) -> Pairs:

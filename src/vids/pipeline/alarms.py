@@ -99,18 +99,14 @@ class CalibrationData:
     def segments(self, warmup_s: float, least: int = 0) -> Iterator[tuple[pd.DataFrame, np.ndarray, int]]:
         """``(segment, resets, warm)`` for every attack-free contiguous stretch longer than the warm-up:
         ``warm`` the samples a test leaves out at its start (``warmup_s``, at least ``least``)."""
-        from vids.model.features import segments, usable_rows
+        from vids.model.features import attack_free_pieces
 
         warm = max(int(round(warmup_s / self.dt)), least)
         for tr in self.drives:
-            ok = usable_rows(tr)
-            seg = segments(tr, self.dt)
-            for s in np.unique(seg[ok]):
-                rows = np.flatnonzero(seg == s)
-                if len(rows) > warm + 1:
-                    resets = np.zeros(len(rows), bool)
-                    resets[0] = True
-                    yield tr.iloc[rows], resets, warm
+            for rows in attack_free_pieces(tr, self.dt, warm):
+                resets = np.zeros(len(rows), bool)
+                resets[0] = True
+                yield tr.iloc[rows], resets, warm
 
     def outputs(self, segment: pd.DataFrame, method: str = "ukf-mlp") -> np.ndarray:
         """The kernel's outputs (:mod:`vids.pipeline.kernel`) over one segment, from a fresh state."""

@@ -24,7 +24,7 @@ import numpy as np
 from vids.detect.calibrate import calibrate
 from vids.detect.cusum import alarm_margin
 from vids.detect.page import page_statistic
-from vids.model.features import segments, usable_rows
+from vids.model.features import attack_free_pieces
 
 #: a held-out threshold counts up to this multiple of the model's own: a fold model trained on half the
 #: data can extrapolate wildly on the other half (a learned response far outside its envelope), which
@@ -58,14 +58,10 @@ def folds(loaded, dt: float):
 
 
 def _pieces(trace, dt):
-    """Row ranges of the attack-free, complete segments of a trace, after the warm-up."""
-    ok = usable_rows(trace)
-    seg = segments(trace, dt)
+    """Row ranges of the attack-free, complete segments of a trace, and the warm-up left out of each."""
     warm = int(round(WARMUP_S / dt))
-    for s in np.unique(seg[ok]):
-        rows = np.flatnonzero(seg == s)
-        if len(rows) > warm + 1:
-            yield rows, warm
+    for rows in attack_free_pieces(trace, dt, warm):
+        yield rows, warm
 
 
 def held_out_statistics(sub, tests, dt: float):

@@ -42,18 +42,18 @@ from vids.estimate.gating import GatingConfig
 from vids.estimate.noise import measurement_covariance, process_covariance
 from vids.estimate.sigma import MerwePoints
 from vids.model.adapt import AdaptConfig
+from vids.model.coverage import coverage
 from vids.model.features import (
     Normaliser, Pairs, chronological_split, lead_steps, seconds_to_samples, segments, supervised_pairs, usable_rows,
 )
+from vids.model.inputs import I_ACCEL, I_SPEED, I_STEER, I_YAW
 from vids.model.mlp import MlpConfig, fit_mlp, predict
 from vids.model.physics import PhysicsModel
 from vids.model.yaw import YawModel
 from vids.pipeline import kernel as K
+from vids.pipeline.alarms import ALARM_TESTS
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
-from vids.model.coverage import coverage
-from vids.model.inputs import I_ACCEL, I_SPEED, I_STEER, I_YAW
-from vids.pipeline.alarms import ALARM_TESTS
 from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
 from vids.pipeline.response import (TORQUE_COMMAND, ResponseConfig, calibrate_blocked, calibrate_response,
