@@ -67,16 +67,18 @@ def robust_model():
 
 def test_robust_profile_has_a_calibrated_page_test(robust_model, tmp_path):
     m = robust_model
-    assert m.page.enabled and np.isfinite(m.page_threshold("ukf-mlp")) and m.page_threshold("ukf-mlp") > 0
-    own = m.training["calibration"]["ukf-mlp/page"]["threshold"] * m.page.headroom
+    page = m.alarm_tests["page"]
+    assert np.isfinite(m.page_threshold("ukf-mlp")) and m.page_threshold("ukf-mlp") > 0
+    assert page["thresholds"]["ukf-mlp"] == m.page_threshold("ukf-mlp") and page["drift"] == 0.2
+    own = m.training["calibration"]["ukf-mlp/page"]["threshold"] * page["headroom"]
     held = m.training["calibration"].get("ukf-mlp/page/held_out", {}).get("threshold", 0.0)
     assert max(own, held) == pytest.approx(m.page_threshold("ukf-mlp"))  # the larger, own or cross-fitted
     path = tmp_path / "m.vids"
     m.save(path)
     back = vids.load_model(path)
-    assert back.page == m.page and back.page_threshold("ukf-mlp") == m.page_threshold("ukf-mlp")
+    assert back.alarm_tests["page"] == page and back.page_threshold("kf-physics") == m.page_threshold("kf-physics")
     paper = vids.train([simulate("urban", duration=120, seed=3)], seed=0, epochs=5, profile="paper")
-    assert not paper.page.enabled and "page" not in paper.detect(simulate("urban", duration=10, seed=4))
+    assert "page" not in paper.alarm_tests and "page" not in paper.detect(simulate("urban", duration=10, seed=4))
 
 
 def test_batch_equals_streaming_with_the_page_test(robust_model):

@@ -37,7 +37,7 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
         "missing": [int(v.missing) for v in stream], "reset": [int(v.reset) for v in stream],
         "bridged": [v.bridged for v in stream],
     })
-    if model.page.enabled:
+    if "page" in model.alarm_tests:
         got["page"] = [v.page for v in stream]
     if model.response is not None and method == "ukf-mlp":
         got["response"] = [v.response for v in stream]
@@ -51,7 +51,8 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
     robust_ukf = profile == "robust" and method == "ukf-mlp"
     response = (["r_response", "response", "response_alarm", "blocked", "blocked_alarm", "r_lateral", "lateral",
                  "lateral_alarm"] if robust_ukf else [])
-    kinematic = ["step_alarm", "kinematic_alarm", "stuck_alarm"] if robust_ukf else []
+    page = [*page, *(["step_alarm"] if robust_ukf else [])]
+    kinematic = ["kinematic_alarm", "stuck_alarm"] if robust_ukf else []
     assert list(batch.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
                                    "missing", "reset", "bridged", "suspect", *page, "attack",
                                    *(["stopping"] if robust_ukf else []), *response, *kinematic]

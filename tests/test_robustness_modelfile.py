@@ -258,6 +258,11 @@ def _edit(header, dotted: str, value):
     ("alarm_tests", {"step": {"threshold": -1.0}}, "step test takes one positive threshold"),
     ("alarm_tests", {"step": {"threshold": 1.0, "window": 3}}, "step test takes one positive threshold"),
     ("alarm_tests", {"step": 2.0}, "alarm test 'step'"),
+    ("alarm_tests", {"page": {"drift": 0.2}}, "Page test takes drift, weights, headroom and thresholds"),
+    ("alarm_tests", {"page": {"drift": 0.2, "weights": [0, 0, 1], "headroom": 3.0,
+                              "thresholds": {"ukf-mlp": 1.0}}}, "page thresholds must map"),
+    ("alarm_tests", {"page": {"drift": 0.0, "weights": [0, 0, 1], "headroom": 3.0,
+                              "thresholds": {"ukf-mlp": 1.0, "kf-physics": 1.0}}}, "page drift must be positive"),
     ("coverage_gaps", [["clutch", 0.0, 5.0]], "coverage_gaps"),
     ("coverage_gaps", [["brake", 10.0, 5.0]], "coverage_gaps"),
     ("coverage_gaps", [["brake", True, None]], "coverage_gaps"),
@@ -281,6 +286,28 @@ def test_a_file_from_before_the_alarm_test_seam_keeps_its_step_test(saved, tmp_p
     assert vids.load_model(path).alarm_tests == {"step": {"threshold": 2.5}}
     write_model(path, {**old, "step_threshold": None}, blob)
     assert vids.load_model(path).alarm_tests == {}
+
+
+def test_a_file_from_before_the_page_test_moved_behind_the_seam_keeps_it(saved, tmp_path):
+    """Files written before the Page test was an alarm test kept ``page`` and each method's ``page_threshold``."""
+    _, header, blob, _ = saved
+    old = copy.deepcopy(header)
+    old["page"] = {"drift": 0.2, "weights": [0.0, 0.0, 1.0], "headroom": 3.0}
+    for h, m in zip((4.5, 6.0), ("ukf-mlp", "kf-physics")):
+        old["methods"][m]["page_threshold"] = h
+    path = tmp_path / "old.vids"
+    write_model(path, old, blob)
+    model = vids.load_model(path)
+    assert model.alarm_tests["page"] == {"drift": 0.2, "weights": [0.0, 0.0, 1.0], "headroom": 3.0,
+                                         "thresholds": {"ukf-mlp": 4.5, "kf-physics": 6.0}}
+    assert model.page_threshold("kf-physics") == 6.0 and "page_alarm" in model.detect(PROBE).columns
+    old["page"]["drift"] = 0.0  # the test was off
+    write_model(path, old, blob)
+    assert "page" not in vids.load_model(path).alarm_tests
+    old["page"], old["methods"]["ukf-mlp"]["page_threshold"] = {"drift": 0.2, "weights": [0, 1], "headroom": 3}, 1
+    write_model(path, old, blob)
+    with pytest.raises(ModelFileError, match="page weights"):
+        vids.load_model(path)
 
 
 def test_other_files_posing_as_models(saved, tmp_path):

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from vids.detect.seam import AlarmResult
+
 #: the largest |w . r| one sample may add (keeps the sums finite under absurd readings)
 CLAMP = 1e6
 #: the sums are held at most at this multiple of the alarm threshold
@@ -119,3 +121,130 @@ def page_statistic(residuals, resets, config: PageConfig, cap: float = np.inf) -
     page_run(np.zeros(2), r, np.ascontiguousarray(resets, dtype=np.bool_),
              np.asarray(config.weights, dtype=np.float64), float(config.drift), float(cap), out)
     return out
+
+
+#: the methods the Page test runs for (both estimators of :data:`vids.pipeline.registry.METHODS`)
+METHODS = ("ukf-mlp", "kf-physics")
+
+
+def _config(params) -> PageConfig:
+    return PageConfig(float(params["drift"]), tuple(float(w) for w in params["weights"]), float(params["headroom"]))
+
+
+class PageTest:
+    """The Page test behind the alarm-test seam (:mod:`vids.pipeline.alarms`).
+
+    Parameters: ``drift``, ``weights``, ``headroom`` (:class:`PageConfig`) and ``thresholds``, the alarm
+    threshold ``h`` per method.  Training options ``page_drift`` (0: off), ``page_weights`` and
+    ``page_headroom``; on wherever the drift is positive, unless the setting ``page`` switches it off.
+    It runs on the innovations the pedal-based tests see, restarts where the filter re-initialises or the
+    pedal is not in command, and reports no statistic (0) where it abstains.
+    """
+
+    name = "page"
+    description = "the Page CUSUM on the acceleration innovation (vids.detect.page)"
+    methods = METHODS
+    options = {"page_drift": 0.0, "page_weights": (0.0, 0.0, 1.0), "page_headroom": 3.0}
+
+    def _settings(self, settings) -> PageConfig:
+        o = {k: settings.get(k, v) for k, v in self.options.items()}
+        try:
+            return PageConfig(float(o["page_drift"]), tuple(o["page_weights"]), float(o["page_headroom"]))
+        except (TypeError, ValueError):
+            return PageConfig(np.nan)
+
+    def wanted(self, settings) -> bool:
+        return bool(settings.get(self.name, True)) and self._settings(settings).enabled
+
+    def settings_problem(self, settings) -> str | None:
+        cfg = self._settings(settings)
+        if not np.isfinite(cfg.drift) and not isinstance(settings.get("page_drift", 0.0), (int, float)):
+            return f"page drift must be a finite number >= 0, got {settings.get('page_drift')!r}"
+        try:
+            return cfg.problem()
+        except (TypeError, ValueError):
+            return f"page weights must be 3 finite numbers, got {settings.get('page_weights')!r}"
+
+    def calibrate(self, data) -> dict:
+        """The false-alarms-per-hour rule on :math:`p_k` over the kernel runs of the window test's
+        calibration (gamma 0: the margin is :math:`p_k` itself), times the headroom, per method."""
+        from vids.pipeline.kernel import O_R, O_RESET
+
+        cfg = self._settings(data.settings)
+        thresholds = {}
+        for method in self.methods:
+            pieces = [page_statistic(out[:, O_R:O_R + 3], out[:, O_RESET] != 0.0, cfg)[keep]
+                      for out, keep in data.kernel_outputs(method)]
+            cal = data.rule(pieces)
+            data.record[method + "/page"] = cal.to_dict()
+            thresholds[method] = float(cfg.headroom * cal.threshold)
+        return {"drift": cfg.drift, "weights": [float(w) for w in cfg.weights], "headroom": cfg.headroom,
+                "thresholds": thresholds}
+
+    def problem(self, params) -> str | None:
+        if not isinstance(params, dict) or set(params) != {"drift", "weights", "headroom", "thresholds"}:
+            return f"the Page test takes drift, weights, headroom and thresholds, got {params!r}"
+        w = params["weights"]
+        if not isinstance(w, (list, tuple)) or len(w) != 3 or not all(_is_number(v) for v in w):
+            return f"page weights must be 3 finite numbers, got {w!r}"
+        if not all(_is_number(params[k]) for k in ("drift", "headroom")):
+            return f"page drift and headroom must be finite numbers, got {params!r}"
+        why = _config(params).problem()
+        if why is None and not _config(params).enabled:
+            why = f"page drift must be positive where the test is on, got {params['drift']!r}"
+        h = params["thresholds"]
+        if why is None and (not isinstance(h, dict) or set(h) != set(self.methods)
+                            or not all(_is_number(v) and v >= 0 for v in h.values())):
+            why = f"page thresholds must map {', '.join(self.methods)} to finite numbers >= 0, got {h!r}"
+        return why
+
+    def run(self, model, params, trace, out, evidence):
+        h = float(params["thresholds"][evidence.method])
+        stat = page_statistic(evidence.residuals, evidence.restart if evidence.abstain is None
+                              else evidence.restart | evidence.abstain, _config(params), page_cap(h))
+        if evidence.abstain is not None:
+            stat[evidence.abstain] = 0.0  # abstains: no statistic (the sums restart), no alarm
+        return AlarmResult(stat > h, {"page": stat})
+
+    def stream(self, model, params, method) -> "PageStream":
+        return PageStream(_config(params), float(params["thresholds"][method]))
+
+    def summary(self, params) -> str:
+        return "Page CUSUM thresholds h: " + ", ".join(f"{m} {h:.4g}" for m, h in params["thresholds"].items())
+
+    def held_out(self, model, params, verdicts, method) -> np.ndarray:
+        """:math:`p_k` of the verdicts' residuals (missing ones count 0), uncapped."""
+        r = verdicts[["r_speed", "r_yaw_rate", "r_accel"]].to_numpy()
+        r = np.where(np.isfinite(r), r, 0.0)
+        return page_statistic(r, verdicts["reset"].to_numpy() != 0, _config(params))
+
+    def raised(self, params, method, threshold, cap) -> dict:
+        own = float(params["thresholds"][method])
+        return {**params, "thresholds": {**params["thresholds"], method: float(max(own, min(threshold, cap * own)))}}
+
+
+class PageStream:
+    """The Page test sample by sample (:func:`page_step`); ``statistic`` is the last :math:`p_k`."""
+
+    def __init__(self, config: PageConfig, threshold: float):
+        from vids.pipeline.kernel import O_R
+
+        self._r = O_R  # the speed and yaw-rate innovations in the kernel's output row
+        self._g = np.zeros(2)
+        self._args = (*(float(w) for w in config.weights), float(config.drift))
+        self._h = threshold
+        self._cap = float(page_cap(threshold))
+        self.statistic = 0.0
+
+    def reset(self) -> None:
+        self._g[:] = 0.0
+        self.statistic = 0.0
+
+    def step(self, values, out, restart, abstain, r_accel) -> bool:
+        p = page_step(self._g, out[self._r], out[self._r + 1], r_accel, *self._args, restart or abstain, self._cap)
+        self.statistic = 0.0 if abstain else p  # abstains (as in batch): no statistic, no alarm
+        return self.statistic > self._h
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))

@@ -34,6 +34,7 @@ from numba import njit
 from vids.detect.isolate import HOLD_S, STATE_SIZE as _KIN_STATE, kinematic_step
 from vids.model.features import seconds_to_samples
 from vids.pipeline.kernel import O_RESET
+from vids.detect.seam import AlarmResult, Defaults
 
 #: the step test's window (s)
 WINDOW_S = 0.3
@@ -77,7 +78,7 @@ def step_run(ring, st, speed, accel, resets, dt, window, limit, threshold, hold,
         out[k] = step_step(ring, st, speed[k], accel[k], dt, window, limit, threshold, hold, resets[k])
 
 
-class StepTest:
+class StepTest(Defaults):
     """The step test behind the alarm-test seam (:mod:`vids.pipeline.alarms`); parameters ``threshold``
     (m/s^2)."""
 
@@ -117,15 +118,15 @@ class StepTest:
             return f"the step test takes one positive threshold, got {params!r}"
         return None
 
-    def run(self, model, params, trace, out) -> np.ndarray:
+    def run(self, model, params, trace, out, evidence) -> AlarmResult:
         dt, w, limit, h, hold = self._settings(model, params)
         hit = np.zeros(len(out), dtype=np.bool_)
         step_run(np.zeros((w + 1, 2)), np.zeros(STATE_SIZE), trace["speed"].to_numpy(dtype=np.float64),
                  trace["accel"].to_numpy(dtype=np.float64), np.ascontiguousarray(out[:, O_RESET] != 0.0),
                  dt, w, limit, h, hold, hit)
-        return hit
+        return AlarmResult(hit)
 
-    def stream(self, model, params) -> "StepStream":
+    def stream(self, model, params, method) -> "StepStream":
         return StepStream(*self._settings(model, params))
 
     def summary(self, params) -> str:
@@ -134,6 +135,8 @@ class StepTest:
 
 class StepStream:
     """The step test sample by sample (:func:`step_step`)."""
+
+    statistic = 0.0
 
     def __init__(self, dt, window, limit, threshold, hold):
         self._args = (dt, window, limit, threshold, hold)
@@ -144,5 +147,5 @@ class StepStream:
         self._ring[:] = 0.0
         self._state[:] = 0.0
 
-    def step(self, values, out, reset) -> bool:
-        return bool(step_step(self._ring, self._state, values[3], values[5], *self._args, reset))
+    def step(self, values, out, restart, abstain, r_accel) -> bool:
+        return bool(step_step(self._ring, self._state, values[3], values[5], *self._args, restart))

@@ -1,25 +1,30 @@
 """Alarm tests behind one seam: a test that raises an alarm of its own is one module plus one line here.
 
-An alarm test (:class:`AlarmTest`) reads the trace's readings and the estimator's outputs (the kernel's
-``out`` rows, :mod:`vids.pipeline.kernel`) and says, per sample, whether it alarms.  Registering it in
-:data:`ALARM_TESTS` is all that the rest of vids needs:
+An alarm test (:class:`~vids.detect.seam.AlarmTest`) reads the trace's readings, the estimator's outputs (the
+kernel's ``out`` rows, :mod:`vids.pipeline.kernel`) and the :class:`~vids.detect.seam.Evidence` the verdicts
+hand it (the innovations the pedal-based tests see, the restarts, where the pedal is not in command), and says,
+per sample, whether it alarms.  Registering it in :data:`ALARM_TESTS` is all that the rest of vids needs:
 
-* ``vids train`` (:func:`vids.pipeline.readings.with_reading_tests`) calls its ``calibrate`` with a
-  :class:`CalibrationData` of the attack-free training drives when the profile setting of its ``name`` is on,
-  and keeps the parameters it returns (a mapping of numbers) in ``Model.alarm_tests[name]``;
+* ``vids train`` accepts its switch (``--<name> on|off``, the setting ``name``) and its ``options``; it
+  (:func:`vids.pipeline.readings.with_reading_tests`) calls its ``calibrate`` with a :class:`CalibrationData`
+  of the attack-free training drives where ``wanted(settings)``, and keeps the parameters it returns in
+  ``Model.alarm_tests[name]``;
+* the cross-fitted calibration (:mod:`vids.pipeline.crosscal`) raises its thresholds with ``held_out`` and
+  ``raised`` (a test that returns None there is not cross-fitted);
 * the model file stores them under ``alarm_tests`` and checks them with the test's ``problem``
   (:mod:`vids.pipeline.modelfile`);
 * :meth:`vids.Model.detect` and the fleet (:func:`vids.pipeline.verdicts.verdicts`) run its ``run`` over
-  a whole trace and add the verdict column ``<name>_alarm``; :class:`vids.pipeline.monitor.Monitor` runs
+  a whole trace and add its columns and ``<name>_alarm``; :class:`vids.pipeline.monitor.Monitor` runs
   the ``stream`` it returns sample by sample (a test shows the two agree bit for bit);
 * ``alarm`` is the OR of every test's alarm, and the suspect rule (:mod:`vids.detect.isolate`) sees it.
 
-The tests run in the order of the registry, after the command-response tests and before the suspect rule
-(docs/design.md, "Verdicts").  Tests that change other tests' inputs (the abstain masks, the suspect
-codes) are wired in :mod:`vids.pipeline.verdicts` by hand.
+The tests run in the order of the registry, before the command-response tests and the suspect rule
+(docs/design.md, "Verdicts").  What changes other tests' inputs (the abstain masks, the unseen brake, the
+suspect codes) is wired in :mod:`vids.pipeline.verdicts` by hand.  The window CUSUM stays inside the fused
+kernel (:mod:`vids.pipeline.kernel`): its statistic is computed in the same loop as the filter step.
 
->>> sorted(ALARM_TESTS)
-['step']
+>>> list(ALARM_TESTS)
+['page', 'step']
 >>> ALARM_TESTS["step"].methods
 ('ukf-mlp',)
 """
@@ -27,56 +32,14 @@ codes) are wired in :mod:`vids.pipeline.verdicts` by hand.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterator, Mapping, Protocol
+from typing import Iterator, Mapping
 
 import numpy as np
 import pandas as pd
 
+from vids.detect.page import PageTest
+from vids.detect.seam import AlarmResult, AlarmStream, AlarmTest, Defaults, Evidence  # noqa: F401 (the seam's types)
 from vids.detect.step import StepTest
-
-
-class AlarmStream(Protocol):
-    """One test's state for one stream of samples."""
-
-    def step(self, values: tuple, out: list, reset: bool) -> bool:
-        """This sample's alarm: ``values`` = throttle, brake, steer, speed, yaw_rate, accel as read (NaN:
-        missing), ``out`` the kernel's output row, ``reset`` whether the filter (re)initialised."""
-        ...
-
-    def reset(self) -> None:
-        """Forget everything seen."""
-        ...
-
-
-class AlarmTest(Protocol):
-    """A test with an alarm of its own (module docstring)."""
-
-    #: the profile setting that switches it on, its key in the model file, its verdict column's prefix
-    name: str
-    #: one line for ``vids train --help`` (its switch ``--<name> on|off``)
-    description: str
-    #: the methods it runs for (:data:`vids.pipeline.registry.METHODS`)
-    methods: tuple
-
-    def calibrate(self, data: "CalibrationData") -> Mapping[str, float]:
-        """Its parameters, set on the attack-free training drives (records go into ``data.record``)."""
-        ...
-
-    def problem(self, params: Mapping) -> str | None:
-        """Why ``params`` (read from a model file) cannot run, or None."""
-        ...
-
-    def run(self, model, params: Mapping, trace: pd.DataFrame, out: np.ndarray) -> np.ndarray:
-        """The alarm per sample (bool) over a whole checked trace and its kernel outputs."""
-        ...
-
-    def stream(self, model, params: Mapping) -> AlarmStream:
-        """A fresh streaming state."""
-        ...
-
-    def summary(self, params: Mapping) -> str:
-        """One line for ``vids train``'s report."""
-        ...
 
 
 @dataclass
@@ -95,6 +58,24 @@ class CalibrationData:
     record: dict = field(default_factory=dict)
     #: the training settings (profile and overrides), for a test's own options
     settings: Mapping = field(default_factory=dict)
+    #: method -> ``(out, keep)`` per calibration segment of the window test (:func:`vids.train`): the
+    #: kernel's outputs over it and the samples its calibration counts; :meth:`kernel_outputs`
+    pieces: Mapping = field(default_factory=dict)
+
+    def kernel_outputs(self, method: str) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``(out, keep)`` for every segment the window test's ``t1`` is calibrated on: a test calibrated on
+        the same kernel runs gets the thresholds of the same samples (computed here when training gave
+        none: the segments of :meth:`segments` after :data:`~vids.pipeline.training.WARMUP_S`)."""
+        if method not in self.pieces:
+            from vids.pipeline.training import WARMUP_S
+
+            least = int(self.model.detector.window)
+            runs = []
+            for seg, _, warm in self.segments(WARMUP_S, least=least):
+                out = self.outputs(seg, method)
+                runs.append((out, np.arange(len(out)) >= warm))
+            self.pieces = {**self.pieces, method: runs}
+        return self.pieces[method]
 
     def segments(self, warmup_s: float, least: int = 0) -> Iterator[tuple[pd.DataFrame, np.ndarray, int]]:
         """``(segment, resets, warm)`` for every attack-free contiguous stretch longer than the warm-up:
@@ -125,6 +106,7 @@ class CalibrationData:
 
 #: name -> test, in the order they run; an explicit registry, never a subclass scan
 ALARM_TESTS: dict[str, AlarmTest] = {
+    "page": PageTest(),
     "step": StepTest(),
 }
 

@@ -7,8 +7,8 @@ tens per hour on held-out trips (docs/real-data.md).  Cross-fitting removes the
 optimism: the training drives are split into two folds (alternate drives when there
 are six or more; otherwise the halves of every drive), a model is trained on each fold *with the same
 settings* and its test statistics are computed on the other fold, and every
-threshold (the window test's ``t1``, the Page test's ``h``, the response test's
-``h``) is calibrated by the same false-alarms-per-hour rule on those held-out
+threshold (the window test's ``t1``, the response tests' ``h``, and those of the alarm tests that say how:
+the Page test's ``h``, :mod:`vids.pipeline.alarms`) is calibrated by the same false-alarms-per-hour rule on those held-out
 statistics.  The final model, trained on everything, keeps for each test the
 larger of its own and the held-out threshold (with half-drive folds, the latter
 counted up to :data:`MAX_RAISE` times the former); both calibrations are recorded in
@@ -23,8 +23,8 @@ import numpy as np
 
 from vids.detect.calibrate import calibrate
 from vids.detect.cusum import alarm_margin
-from vids.detect.page import page_statistic
 from vids.model.features import attack_free_pieces
+from vids.pipeline.alarms import active
 
 #: a held-out threshold counts up to this multiple of the model's own: a fold model trained on half the
 #: data can extrapolate wildly on the other half (a learned response far outside its envelope), which
@@ -69,7 +69,7 @@ def held_out_statistics(sub, tests, dt: float):
     from vids.pipeline.registry import METHODS
     from vids.pipeline.response import ResponseRunner, _resets, response_samples
 
-    stats = {m: {"window": [], "page": [], "response": [], "lateral": [], "blocked": []} for m in METHODS}
+    stats = {m: {"window": [], "response": [], "lateral": [], "blocked": [], "alarm_tests": {}} for m in METHODS}
     for _, tr in tests:
         for rows, warm in _pieces(tr, dt):
             piece = tr.iloc[rows].reset_index(drop=True)
@@ -77,10 +77,10 @@ def held_out_statistics(sub, tests, dt: float):
                 v = sub.detect(piece, method=method)
                 s = stats[method]
                 s["window"].append(alarm_margin(v["s1"].to_numpy(), v["s2"].to_numpy(), sub.detector.gamma)[warm:])
-                if sub.page.enabled:
-                    r = v[["r_speed", "r_yaw_rate", "r_accel"]].to_numpy()
-                    r = np.where(np.isfinite(r), r, 0.0)
-                    s["page"].append(page_statistic(r, v["reset"].to_numpy() != 0, sub.page)[warm:])
+                for name, test, params in active(sub, method):  # the alarm tests that are cross-fitted (Page)
+                    held = test.held_out(sub, params, v, method)
+                    if held is not None:
+                        s["alarm_tests"].setdefault(name, []).append(held[warm:])
                 runner = sub.response_runner(method)
                 if runner is not None:
                     runner = ResponseRunner(sub.response, sub.response_config, np.inf, dt, "brake" not in sub.channels,
@@ -118,7 +118,11 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
         else:
             for m in merged:
                 for k in merged[m]:
-                    merged[m][k] += st[m][k]
+                    if k == "alarm_tests":
+                        for name, pieces in st[m][k].items():
+                            merged[m][k].setdefault(name, []).extend(pieces)
+                    else:
+                        merged[m][k] += st[m][k]
     d = model.detector
     target, rate = d.false_alarms_per_hour, d.false_alarm_rate
     methods = dict(model.methods)
@@ -127,13 +131,16 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
         cal = calibrate(merged[m]["window"], [np.ones_like(x) for x in merged[m]["window"]], 0.0, dt, target, rate)
         t1 = max(fit.threshold, min(cal.threshold, raise_cap * fit.threshold))
         record[m + "/held_out"] = cal.to_dict()
-        h = fit.page_threshold
-        if model.page.enabled and merged[m]["page"]:
-            pcal = calibrate(merged[m]["page"], [np.ones_like(x) for x in merged[m]["page"]], 0.0, dt, target, rate)
-            h = max(h, min(pcal.threshold, raise_cap * h))
-            record[m + "/page/held_out"] = pcal.to_dict()
-        methods[m] = replace(fit, threshold=float(t1), page_threshold=float(h))
-    out = replace(model, methods=methods)
+        methods[m] = replace(fit, threshold=float(t1))
+    tests = dict(model.alarm_tests)
+    for m in model.methods:
+        for name, test, _ in active(model, m):
+            pieces = merged[m]["alarm_tests"].get(name)
+            if pieces:
+                acal = calibrate(pieces, [np.ones_like(x) for x in pieces], 0.0, dt, target, rate)
+                tests[name] = test.raised(tests[name], m, acal.threshold, raise_cap)
+                record[f"{m}/{name}/held_out"] = acal.to_dict()
+    out = replace(model, methods=methods, alarm_tests=tests)
     for name in ("response", "lateral", "blocked"):  # the response tests: one rule
         held = merged["ukf-mlp"][name]
         if (model.response if name == "blocked" else getattr(model, name)) is None or not held:
@@ -149,7 +156,7 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
         cap = np.inf if name == "blocked" else raise_cap
         out = replace(out, **{name + "_threshold": float(max(own, min(cal.threshold, cap * own)))})
     say("cross-fitted thresholds: " + ", ".join(
-        f"{m} t1 {f.threshold:.4g}" + (f" page {f.page_threshold:.4g}" if model.page.enabled else "")
+        f"{m} t1 {f.threshold:.4g}" + (f" page {out.page_threshold(m):.4g}" if "page" in out.alarm_tests else "")
         for m, f in out.methods.items()) + (f", response {out.response_threshold:.4g}" if out.response else "")
         + (f", lateral {out.lateral_threshold:.4g}" if out.lateral else "")
         + (f", blocked {out.blocked_threshold:.4g}" if np.isfinite(out.blocked_threshold) else ""))

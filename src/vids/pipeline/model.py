@@ -16,7 +16,6 @@ import pandas as pd
 
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
 from vids.detect.cusum import GAMMA, W_R1, W_R2, WINDOW
-from vids.detect.page import PageConfig
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
@@ -89,13 +88,12 @@ class DetectorConfig:
 
 @dataclass(frozen=True)
 class MethodFit:
-    """One method's filter noise, calibrated threshold ``t1`` and Page threshold ``h``."""
+    """One method's filter noise and calibrated window-test threshold ``t1``."""
 
     process_noise: np.ndarray
     measurement_noise: np.ndarray
     initial_cov: np.ndarray
     threshold: float
-    page_threshold: float = float("inf")
 
 
 @dataclass(frozen=True)
@@ -123,7 +121,6 @@ class Model:
     training: Mapping = field(default_factory=dict)
     gating: GatingConfig = GatingConfig()
     profile: str = "paper"
-    page: PageConfig = PageConfig()
     #: the optional channels (docs/design.md, "Trace") the model was trained with; a trace for it must have
     #: exactly these of ``brake``, ``steer``, ``yaw_rate`` (absent ones run as constant 0, reported as NaN)
     channels: tuple = ("brake", "steer", "yaw_rate")
@@ -168,9 +165,10 @@ class Model:
         return float(self.detector.gamma)
 
     def page_threshold(self, method: str = DEFAULT_METHOD) -> float:
-        """Calibrated Page CUSUM threshold ``h`` of ``method`` (inf when the test is off)."""
+        """Calibrated Page CUSUM threshold ``h`` of ``method`` (inf when the test is off; :mod:`vids.detect.page`)."""
         get_method(method)
-        return float(self.methods[method].page_threshold) if self.page.enabled else float("inf")
+        page = self.alarm_tests.get("page")
+        return float(page["thresholds"][method]) if page is not None else float("inf")
 
     def with_thresholds(self, **thresholds: float) -> "Model":
         """A copy with new calibrated thresholds, e.g. ``with_thresholds(**{"ukf-mlp": 3.0})``."""

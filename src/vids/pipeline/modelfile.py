@@ -6,8 +6,9 @@ method and per-method thresholds ``t1``, ``gamma``, window, ``W_r1``, ``W_r2``,
 the calibration target (``false_alarms_per_hour``, or ``false_alarm_rate`` per
 sample when that rule was used; the rule's inputs are in ``training``), the
 innovation gate (``gating``: ``gate`` in standard deviations, 0 = off,
-``release`` in seconds), the Page CUSUM (``page``: ``drift``, 0 = off, and
-``weights``; per-method ``page_threshold``), feature normalisation,
+``release`` in seconds), the alarm tests (``alarm_tests``: name -> parameters, e.g. the Page CUSUM's
+``drift``, ``weights``, ``headroom`` and per-method ``thresholds``; files written before the Page test moved
+there kept a ``page`` mapping and per-method ``page_threshold``, read into it), feature normalisation,
 the trained sample rate and lead, training columns, adaptation parameters,
 sigma-point parameters, the yaw and physics fits, the training report, the
 shape of every array and the SHA-256 of ``arrays.npz``.  ``arrays.npz``
@@ -44,7 +45,6 @@ import numpy as np
 
 from vids import __version__
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
-from vids.detect.page import PageConfig
 from vids.errors import ModelFileError, VidsError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
@@ -117,7 +117,6 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "profile": model.profile,
         "default_method": DEFAULT_METHOD,
         "methods": {name: {"threshold": fit.threshold,
-                           "page_threshold": fit.page_threshold if model.page.enabled else None,
                            "adapt": bool(model.adapt.enabled and METHODS[name].adapts),
                            "description": METHODS[name].description}
                     for name, fit in model.methods.items()},
@@ -143,8 +142,6 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "calibration_data": d.calibration_data,
         "gating": {"gate": model.gating.gates().tolist(),
                    "release": model.gating.releases().tolist()},
-        "page": {"drift": model.page.drift, "weights": np.asarray(model.page.weights, float).tolist(),
-                 "headroom": model.page.headroom},
         "adaptation": asdict(model.adapt),
         "sigma_points": {"alpha": model.points.alpha, "beta": model.points.beta, "kappa": model.points.kappa_},
         "yaw_model": asdict(model.yaw),
@@ -198,10 +195,14 @@ def _alarm_tests(src, header) -> dict:
 
     if "alarm_tests" not in header:
         h = _positive_or_off(src, header, "step_threshold")
-        return {"step": {"threshold": h}} if math.isfinite(h) else {}
-    tests = header["alarm_tests"]
+        tests = {"step": {"threshold": h}} if math.isfinite(h) else {}
+    else:
+        tests = header["alarm_tests"]
     if not isinstance(tests, dict):
         _fail(src, f"alarm_tests must be a mapping from test names to parameters, got {tests!r}")
+    page = _old_page(src, header)
+    if page is not None and "page" not in tests:
+        tests = {"page": page, **tests}
     for name, params in tests.items():
         if name not in ALARM_TESTS:
             _fail(src, f"alarm test {name!r} is not one of this vids's ({', '.join(ALARM_TESTS)})")
@@ -209,6 +210,20 @@ def _alarm_tests(src, header) -> dict:
         if why is not None:
             _fail(src, f"alarm test {name!r}: {why}")
     return {name: dict(params) for name, params in tests.items()}
+
+
+def _old_page(src, header) -> dict | None:
+    """The Page test's parameters from a file written before it moved behind the seam (a ``page`` mapping of
+    ``drift``, ``weights``, ``headroom`` and each method's ``page_threshold``), or None."""
+    ph = header.get("page")
+    if ph is None:
+        return None
+    if not isinstance(ph, dict):
+        _fail(src, f"page must be a mapping, got {ph!r}")
+    if not (_is_number(ph.get("drift")) and ph["drift"] > 0):
+        return None  # the test was off
+    return {"drift": ph["drift"], "weights": ph.get("weights"), "headroom": ph.get("headroom"),
+            "thresholds": {name: header["methods"][name].get("page_threshold") for name in METHODS}}
 
 
 def _positive_or_off(src, header, key: str) -> float:
@@ -532,25 +547,12 @@ def _build(src, header, arrays) -> Model:
         profile = header["profile"]
         if not isinstance(profile, str):
             _fail(src, f"profile must be a name, got {profile!r}")
-    page = PageConfig()
-    if "page" in header:  # optional within version 2: files written before the Page test have none
-        ph = header["page"]
-        if not isinstance(ph, dict):
-            _fail(src, f"page must be a mapping, got {ph!r}")
-        page = PageConfig(_number(src, ph, "drift"), tuple(_finite_vector(src, ph["weights"], 3, "page weights").tolist()),
-                          _number(src, ph, "headroom"))
-        if page.problem():
-            _fail(src, page.problem())
     methods = {}
     for name in METHODS:
         t1 = header["methods"][name]["threshold"]
         if not _is_number(t1) or t1 < 0:
             _fail(src, f"threshold of {name} must be a finite number >= 0, got {t1!r}")
-        h = header["methods"][name].get("page_threshold")
-        if page.enabled and (not _is_number(h) or h < 0):
-            _fail(src, f"page_threshold of {name} must be a finite number >= 0, got {h!r}")
-        methods[name] = MethodFit(*(arrays[_key(name, m)] for m in _MATS), float(t1),
-                                  float(h) if page.enabled else float("inf"))
+        methods[name] = MethodFit(*(arrays[_key(name, m)] for m in _MATS), float(t1))
     ad = header["adaptation"]
     if not isinstance(ad["enabled"], bool):
         _fail(src, f"adaptation.enabled must be true or false, got {ad['enabled']!r}")
@@ -580,7 +582,7 @@ def _build(src, header, arrays) -> Model:
         _fail(src, "channels list 'gear' exactly when the response model uses the gear")
     return Model(dt, lead, arrays["mlp_theta"], hidden, nz, yaw, phys, methods, detector, adapt, points,
                  _number(src, header, "max_gap", positive=True), dict(training or {}),
-                 gating=gating, profile=profile, page=page, channels=tuple(c for c in known if c in channels),
+                 gating=gating, profile=profile, channels=tuple(c for c in known if c in channels),
                  response=response, response_config=response_config, response_threshold=response_h,
                  kinematic_threshold=_kinematic(src, header), lateral=lateral, lateral_threshold=lateral_h,
                  stuck_limits=_stuck(src, header),

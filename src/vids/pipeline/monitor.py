@@ -31,7 +31,6 @@ from vids.detect.automatic import hold_samples as automatic_hold
 from vids.detect.standstill import stopping
 from vids.detect.unseen_brake import new_state as new_unseen_state
 from vids.detect.unseen_brake import page_accel_step, unseen_step
-from vids.detect.page import page_cap, page_step
 from vids.detect.stuck import stuck_step
 from vids.pipeline import kernel as K
 from vids.pipeline.alarms import active
@@ -109,11 +108,6 @@ class Monitor:
         self._out = np.zeros(K.OUT_SIZE)
         s = self._state
         self._args = (*s.arrays(), self._cfg, self._mats, self._out)
-        self._page = np.zeros(2)
-        self._page_on = model.page.enabled
-        self._page_h = model.page_threshold(method)
-        self._page_args = (*(float(w) for w in model.page.weights), float(model.page.drift))
-        self._page_cap = float(page_cap(self._page_h))
         # a channel the model was trained without runs as constant 0 (Model.prepare), and is reported as NaN
         self._fill = tuple(_NAN if c in model.channels else 0.0 for c in ("brake", "steer", "yaw_rate"))
         self._has_yaw = "yaw_rate" in model.channels
@@ -141,7 +135,10 @@ class Monitor:
         self._unseen = model.unseen_brake_for(method)
         self._unseen_ring, self._unseen_state = new_unseen_state(model.detector.window)
         self._w_accel = float(model.detector.w1[2])
-        self._alarm_streams = [test.stream(model, params) for _, test, params in active(model, method)]
+        self._alarm_streams = [test.stream(model, params, method) for _, test, params in active(model, method)]
+        #: the stream whose statistic the verdicts report as ``page`` (None: the Page test is off)
+        self._page = next((st for (name, _, _), st in zip(active(model, method), self._alarm_streams)
+                           if name == "page"), None)
         self._stuck = np.full((3, 2), np.nan)
 
     @property
@@ -173,7 +170,6 @@ class Monitor:
         fresh = self.model.new_state()
         for name in ("fs", "P", "acc", "ring", "theta", "opt", "featq"):
             getattr(self._state, name)[...] = getattr(fresh, name)
-        self._page[:] = 0.0
         if self._response is not None:
             self._response.reset()
         if self._lateral is not None:
@@ -235,13 +231,10 @@ class Monitor:
             abstain = self._gap.step(values[0], values[1], o[K.O_X]) or abstain
         if abstain:
             alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
-        page = 0.0
-        if self._page_on:
-            page = page_step(self._page, o[K.O_R], o[K.O_R + 1], r_page, *self._page_args,
-                             restart or abstain, self._page_cap)
-            if abstain:
-                page = 0.0  # abstains (as in batch): no statistic, no alarm
-            alarm = alarm or page > self._page_h
+        for stream in self._alarm_streams:  # the alarm tests (vids.pipeline.alarms), as in batch
+            if stream.step(values, o, restart, abstain, r_page):
+                alarm = True
+        page = 0.0 if self._page is None else self._page.statistic
         response = 0.0
         s_response = z_response = _NAN
         if self._response is not None:
@@ -260,9 +253,6 @@ class Monitor:
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             s_response, z_response = float(res[1]), float(res[2])
-        for stream in self._alarm_streams:  # the alarm tests (vids.pipeline.alarms), as in batch
-            if stream.step(values, o, restart):
-                alarm = True
         ny = [abs(o[K.O_R + i]) / math.sqrt(o[K.O_S + i]) if o[K.O_S + i] > 0 else _NAN for i in range(3)]
         code = suspect_step(self._iso_ring, self._iso_state, bool(alarm), int(o[K.O_GATED]), values[3], values[5],
                             ny[0], ny[1], ny[2], s_response, z_response, self.model.sample_interval, self._iso_window, self._iso_limit,

@@ -106,7 +106,7 @@ PROFILES: dict[str, Profile] = {
                                 "window 2, gamma 0, adaptation lr 1e-4, Page CUSUM on accel", {
                           "window_s": 0.1, "gamma": 0.0, "w1": (0.5, 0.01, 1.0), "w2": W_R2,
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
-                          "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
+                          "page": True, "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
                           "kinematic": True, "lateral": True, "stuck": True, "step": True, "automatic": True, "blocked": True,
                           "standstill": True, "unseen_brake": True, "coverage_abstain": True,

@@ -18,9 +18,11 @@ from vids.pipeline.response import WARMUP_S
 KINEMATIC_HEADROOM = 1.5
 
 
-def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, say=lambda msg: None):
+def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, say=lambda msg: None,
+                       kernel_runs=None):
     """``model`` with the tests that ``settings`` switch on calibrated on the attack-free ``loaded`` drives;
-    their calibration records go into ``calibration``."""
+    their calibration records go into ``calibration``.  ``kernel_runs``: the window test's calibration runs
+    per method (:meth:`vids.pipeline.alarms.CalibrationData.kernel_outputs`)."""
     headroom = float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM))
     if settings.get("kinematic"):
         model = _with_kinematic_test(model, loaded, dt, det_cfg, headroom, calibration)
@@ -44,8 +46,9 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
     from vids.pipeline.alarms import ALARM_TESTS, CalibrationData
 
     for name, test in ALARM_TESTS.items():  # the tests behind the alarm-test seam, where the profile has them on
-        if settings.get(name):
-            data = CalibrationData(model, [tr for _, tr in loaded], dt, det_cfg, calibration, settings)
+        if test.wanted(settings):
+            data = CalibrationData(model, [tr for _, tr in loaded], dt, det_cfg, calibration, settings,
+                                   dict(kernel_runs or {}))
             params = dict(test.calibrate(data))
             model = replace(model, alarm_tests={**model.alarm_tests, name: params})
             say(test.summary(params))

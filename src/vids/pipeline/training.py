@@ -36,7 +36,6 @@ import numpy as np
 import pandas as pd
 
 from vids.detect.calibrate import calibrate
-from vids.detect.page import PageConfig, page_statistic
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.noise import measurement_covariance, process_covariance
@@ -79,8 +78,6 @@ _KEYS = {
     "false_alarms_per_hour": ("detector", "false_alarms_per_hour"),
     "calibration_data": ("detector", "calibration_data"),
     "gate": ("gating", "gate"), "gate_release": ("gating", "release"),
-    "page_drift": ("page", "drift"), "page_weights": ("page", "weights"),
-    "page_headroom": ("page", "headroom"),
     "adapt": ("adapt", "enabled"), "adapt_learning_rate": ("adapt", "learning_rate"),
     "s_rate": ("adapt", "s_rate"), "grad_clip": ("adapt", "grad_clip"),
     "alpha": ("points", "alpha"), "beta": ("points", "beta"), "kappa": ("points", "kappa"),
@@ -95,12 +92,13 @@ _KEYS = {
     "unseen_brake": ("kinematic", None),
     "blocked": ("kinematic", None), "coverage_abstain": ("kinematic", None),
     **{name: ("kinematic", None) for name in ALARM_TESTS},  # each alarm test's switch (vids.pipeline.alarms)
+    **{key: ("kinematic", None) for test in ALARM_TESTS.values() for key in test.options},  # and its options
 }
 
 
 def _configs(config: dict):
     groups = {"mlp": MlpConfig(), "detector": DetectorConfig(), "adapt": AdaptConfig(), "points": MerwePoints(3),
-              "gating": GatingConfig(), "page": PageConfig(), "response": ResponseConfig()}
+              "gating": GatingConfig(), "response": ResponseConfig()}
     max_gap = MAX_GAP_S
     if "window" in config and "window_s" in config:  # an explicit window in samples overrides the profile's
         config = {k: v for k, v in config.items() if k != "window_s"}
@@ -117,8 +115,8 @@ def _configs(config: dict):
                 groups[group] = replace(groups[group], **{name: value})
             except (TypeError, ValueError) as exc:
                 raise SpecError(f"training option {key}: {exc}") from None
-    for group in ("page", "response"):
-        problem = groups[group].problem()
+    problems = [groups["response"].problem()] + [test.settings_problem(config) for test in ALARM_TESTS.values()]
+    for problem in problems:
         if problem:
             raise SpecError(f"training option: {problem}")
     d = groups["detector"]
@@ -326,24 +324,16 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     q_kf = process_covariance(_physics_errors(tr1, cm1[:, 0], cm1[:, 1], phys, dt), R, dt, 1.0)
     methods = {"ukf-mlp": MethodFit(q_ukf, R, R.copy(), np.inf), "kf-physics": MethodFit(q_kf, R, R.copy(), np.inf)}
     model = Model(dt, lead, fit.theta, fit.hidden, nz, yaw, phys, methods, det_cfg, adapt_cfg, points, max_gap,
-                  gating=groups["gating"], profile=str(profile), page=groups["page"], channels=channels)
+                  gating=groups["gating"], profile=str(profile), channels=channels)
 
-    thresholds, calibration = {}, {}
-    page_thresholds = {}
+    thresholds, calibration, kernel_runs = {}, {}, {}
     for method in METHODS:
-        s1, s2, pages = _calibration_stats(model, method, loaded, pairs, masks, dt, det_cfg.calibration_data)
+        runs = _calibration_runs(model, method, loaded, pairs, masks, dt, det_cfg.calibration_data)
+        s1, s2 = [out[keep, K.O_S1] for out, keep in runs], [out[keep, K.O_S2] for out, keep in runs]
         cal = calibrate(s1, s2, det_cfg.gamma, dt, det_cfg.false_alarms_per_hour, det_cfg.false_alarm_rate)
         thresholds[method] = cal.threshold
         calibration[method] = cal.to_dict()
-        if model.page.enabled:  # the same rule on the Page statistic (gamma 0: the margin is p itself)
-            pcal = calibrate(pages, [np.ones_like(p) for p in pages], 0.0, dt,
-                             det_cfg.false_alarms_per_hour, det_cfg.false_alarm_rate)
-            page_thresholds[method] = model.page.headroom * pcal.threshold
-            calibration[method + "/page"] = pcal.to_dict()
-    if page_thresholds:
-        model = replace(model, methods={m: replace(f, page_threshold=page_thresholds[m])
-                                        for m, f in model.methods.items()})
-        say("calibrated Page CUSUM thresholds h: " + ", ".join(f"{m} {h:.4g}" for m, h in page_thresholds.items()))
+        kernel_runs[method] = runs  # the alarm tests calibrated on the same kernel runs (Page) take them
     resp_cfg = groups["response"]
     rng = np.random.default_rng([int(seed), 7])
     clean = [tr for _, tr in loaded]
@@ -385,7 +375,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         calibration["ukf-mlp/lateral"] = rec
         model = replace(model, lateral=lat, lateral_threshold=hl, response_config=resp_cfg)
         say(f"lateral response test: threshold h {hl:.4g}")
-    model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say)
+    model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say, kernel_runs)
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
               else f"{det_cfg.false_alarms_per_hour:g} false alarm(s) per hour")
@@ -412,14 +402,15 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     return model
 
 
-def _calibration_stats(model: Model, method: str, loaded, pairs, masks, dt, data: str):
-    """``s1``, ``s2`` for the calibration, the kernel run over each attack-free segment.
+def _calibration_runs(model: Model, method: str, loaded, pairs, masks, dt, data: str):
+    """``(out, keep)`` per attack-free segment: the kernel run over it and the samples the calibration counts.
 
     ``data="all"``: every sample after the first :data:`WARMUP_S` of the segment;
-    ``"held_out"``: the validation rows (the segment's last 20 %) only."""
+    ``"held_out"``: the validation rows (the segment's last 20 %) only.  One piece per segment: excursions
+    never run across segments."""
     cfg, mats = model.kernel_config(method, threshold=0.0)
     warmup = max(int(round(WARMUP_S / dt)), model.detector.window)
-    s1s, s2s, pages = [], [], []  # one piece per segment: excursions never run across segments
+    runs = []
     for (name, tr), p, m in zip(loaded, pairs, masks):
         seg = segments(tr, dt)
         for s in np.unique(p.segment):
@@ -429,12 +420,8 @@ def _calibration_stats(model: Model, method: str, loaded, pairs, masks, dt, data
                 continue
             out = run_trace(model.new_state(), cfg, mats, tr.iloc[rows])
             keep = rows >= val_rows.min() if data == "held_out" else np.arange(len(rows)) >= warmup
-            if not keep.any():
-                continue
-            s1s.append(out[keep, K.O_S1])
-            s2s.append(out[keep, K.O_S2])
-            if model.page.enabled:
-                pages.append(page_statistic(out[:, K.O_R:K.O_R + 3], out[:, K.O_RESET] != 0.0, model.page)[keep])
-    if not s1s:
+            if keep.any():
+                runs.append((out, keep))
+    if not runs:
         raise InputError("no attack-free samples to calibrate the thresholds on")
-    return s1s, s2s, pages
+    return runs

@@ -7,9 +7,9 @@ One step after the kernel, shared by :meth:`vids.pipeline.model.Model.detect` an
 window and Page tests; automatic drive (:mod:`vids.detect.automatic`), coming to a stop
 (:mod:`vids.detect.standstill`) and a pedal in a gap of the training coverage (:mod:`vids.model.coverage`)
 mask the window test, restart the Page
-test and pause the command-response test; the Page CUSUM on the acceleration innovation
-(:mod:`vids.detect.page`); the command-response and lateral tests (:mod:`vids.pipeline.response`);
-the alarm tests of :mod:`vids.pipeline.alarms` (the step test, :mod:`vids.detect.step`); the suspect rule with the kinematic test
+test and pause the command-response test; the alarm tests of :mod:`vids.pipeline.alarms` (the Page CUSUM on
+the acceleration innovation, :mod:`vids.detect.page`; the step test, :mod:`vids.detect.step`); the
+command-response and lateral tests (:mod:`vids.pipeline.response`); the suspect rule with the kinematic test
 (:mod:`vids.detect.isolate`); the stuck-reading test (:mod:`vids.detect.stuck`), whose channel
 overrides the rule's.  Each test adds its ``<test>_alarm`` column (docs/design.md, "Verdicts").
 """
@@ -20,9 +20,8 @@ import numpy as np
 import pandas as pd
 
 from vids.detect.blocked import B_ON
-from vids.detect.page import page_cap, page_statistic
 from vids.pipeline import kernel as K
-from vids.pipeline.alarms import active
+from vids.pipeline.alarms import Evidence, active
 from vids.pipeline.registry import DEFAULT_METHOD
 
 
@@ -52,17 +51,14 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         abstain = gap if abstain is None else (abstain | gap)
     if abstain is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
         table["alarm"] = (table["alarm"].to_numpy() & ~abstain).astype(np.int8)
-        restart = restart | abstain
-    if model.page.enabled:  # the Page test runs on the residuals the estimator emitted
-        h = model.page_threshold(method)
-        stat = page_statistic(r_page, restart, model.page, page_cap(h))
-        if abstain is not None:
-            stat[abstain] = 0.0  # abstains: no statistic (the sums restart), no alarm
-        hit = stat > h
-        at = table.columns.get_loc("bridged") + 1
-        table.insert(at, "page", stat)
-        table.insert(at + 1, "page_alarm", hit.astype(np.int8))
-        table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
+    evidence = Evidence(method, r_page, restart, abstain)
+    at = table.columns.get_loc("bridged") + 1
+    for name, test, params in active(model, method):  # the alarm tests (vids.pipeline.alarms): Page, step
+        res = test.run(model, params, trace, out, evidence)
+        for col, values in {**res.columns, name + "_alarm": res.alarm.astype(np.int8)}.items():
+            table.insert(at, col, values)
+            at += 1
+        table["alarm"] = (table["alarm"].to_numpy() | res.alarm).astype(np.int8)
     # a model driven by the motor torque sees the cruise control's torque: it pauses at stops only
     pause = stop if model.response_column is not None else abstain
     last = model.last_metres(trace, out[:, K.O_X], method)  # the last metres of any stop
@@ -71,10 +67,6 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     res = response_test(model, table, trace, out, method, "response", pause)
     s_response, z_response = (res[:, 1], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     lateral = response_test(model, table, trace, out, method, "lateral")
-    for name, test, params in active(model, method):  # the alarm tests (vids.pipeline.alarms)
-        hit = test.run(model, params, trace, out)
-        table[name + "_alarm"] = hit.astype(np.int8)
-        table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), s_response, z_response, method)
     if lateral is not None:
         codes = lateral_codes(codes, lateral[:, 4] != 0.0)
