@@ -32,14 +32,13 @@ kernel (:mod:`vids.pipeline.kernel`): its statistic is computed in the same loop
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from importlib import import_module
 from typing import Iterator, Mapping
 
 import numpy as np
 import pandas as pd
 
-from vids.detect.page import PageTest
 from vids.detect.seam import AlarmResult, AlarmStream, AlarmTest, Defaults, Evidence  # noqa: F401 (the seam's types)
-from vids.detect.step import StepTest
 
 
 @dataclass
@@ -105,9 +104,15 @@ class CalibrationData:
 
 
 #: name -> test, in the order they run; an explicit registry, never a subclass scan
+def _test(path: str) -> AlarmTest:
+    """The test ``module:Class``, made (one line per test in :data:`ALARM_TESTS`)."""
+    module, name = path.split(":")
+    return getattr(import_module(module), name)()
+
+
 ALARM_TESTS: dict[str, AlarmTest] = {
-    "page": PageTest(),
-    "step": StepTest(),
+    "page": _test("vids.detect.page:PageTest"),
+    "step": _test("vids.detect.step:StepTest"),
 }
 
 
