@@ -22,24 +22,40 @@ def test_every_registered_command_exists_and_has_help(capsys):
         assert "usage: vids " + name in capsys.readouterr().out
 
 
-@pytest.mark.parametrize(
-    "args, words",
-    [
-        (["evaluate", "--model", "nope.vids", "x.csv", "-o", "r.json"], "nope.vids"),
-        (["detect", "--model", "nope.vids", "x.csv", "-o", "v.csv"], "nope.vids"),
-        (["train", "missing.csv", "-o", "m.vids"], "missing.csv"),
-        (["simulate", "-o", "s.csv", "--attack", "dos-teleport:everything"], "dos-teleport"),
-        (["simulate", "-o", "s.csv", "--scenario", "moon"], "moon"),
-        (["frobnicate"], "invalid choice"),
-    ],
-)
-def test_user_errors_exit_2_with_one_line(tmp_path, args, words):
+USER_ERRORS = [
+    (["evaluate", "--model", "nope.vids", "x.csv", "-o", "r.json"], "nope.vids"),
+    (["detect", "--model", "nope.vids", "x.csv", "-o", "v.csv"], "nope.vids"),
+    (["train", "missing.csv", "-o", "m.vids"], "missing.csv"),
+    (["simulate", "-o", "s.csv", "--attack", "dos-teleport:everything"], "dos-teleport"),
+    (["simulate", "-o", "s.csv", "--scenario", "moon"], "moon"),
+    (["frobnicate"], "invalid choice"),
+]
+
+
+def _one_line(err: str, words: str) -> None:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert words in lines[0]
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("args, words", USER_ERRORS)
+def test_user_errors_exit_2_with_one_line(tmp_path, monkeypatch, capsys, args, words):
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(args)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
+    _one_line(capsys.readouterr().err, words)
+
+
+@pytest.mark.parametrize("args, words", [USER_ERRORS[1], USER_ERRORS[-1]])
+def test_user_errors_exit_2_as_a_process(tmp_path, args, words):
+    """The same through the real entry point (``python -m vids``): exit status and stderr as a shell sees them."""
     proc = subprocess.run([sys.executable, "-m", "vids", *args], capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, proc.stderr
-    assert words in lines[0]
-    assert "Traceback" not in proc.stderr
+    _one_line(proc.stderr, words)
 
 
 def test_every_command_of_the_readme_tour_parses():

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-
 import pytest
 
+from vids.cli import main
 from vids.report.protocol import ATTACKS, VARIANTS, Protocol
 from vids.report.reproduce import run_reproduce
 from vids.report.vehicles import VehicleProtocol
@@ -57,12 +55,10 @@ def test_deterministic_for_a_seed(tiny_results):
         _strip_timing(tiny_results), sort_keys=True, default=str)
 
 
-def test_cli_quick_writes_tables_json_and_figures(tmp_path):
+def test_cli_quick_writes_tables_json_and_figures(tmp_path, capsys):
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "vids", "reproduce", "--quick", "-o", str(out)],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "[" in proc.stderr  # progress lines
+    assert main(["reproduce", "--quick", "-o", str(out)]) == 0  # in process: the CLI tests run its entry point
+    assert "[" in capsys.readouterr().err  # progress lines
     results = json.loads((out / "results.json").read_text())
     md = (out / "results.md").read_text()
     assert "Optimal threshold" in md and "0.8826" in md  # the paper's F1 beside ours

@@ -156,8 +156,7 @@ def _run(*args, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "vids", *args], capture_output=True, text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize("case", ["text-in-number", "inf-reading", "duplicated-t", "misnamed-column",
-                                  "truncated-line", "binary", "attack-label-0.5"])
+@pytest.mark.parametrize("case", ["text-in-number", "binary"])  # every case runs in process above
 def test_detect_rejects_bad_csv_as_a_process(files, tmp_path, case):
     d, model, clean = files
     make, column, row, words = CSV_CASES[case]
@@ -218,7 +217,7 @@ def test_trace_at_another_rate_is_refused_by_detect_and_evaluate(files, tmp_path
     _no_output(tmp_path, "r.json")
 
 
-def test_bad_model_files_through_the_cli(files, tmp_path):
+def test_bad_model_files_through_the_cli(files, tmp_path, capsys):
     d, model, clean = files
     trace = _write(tmp_path, "ok.csv", clean)
     blob = open(model, "rb").read()
@@ -230,9 +229,11 @@ def test_bad_model_files_through_the_cli(files, tmp_path):
     }
     for name, content in bad.items():
         p = _write(tmp_path, name, content)
-        proc = _run("detect", "--model", p, trace, "-o", str(tmp_path / "v.csv"))
-        assert proc.returncode == 2, (name, proc.stderr)
-        _check_one_line(proc.stderr, p, None, None, None)
+        assert main(["detect", "--model", p, trace, "-o", str(tmp_path / "v.csv")]) == 2, name
+        _check_one_line(capsys.readouterr().err, p, None, None, None)
+    proc = _run("detect", "--model", p, trace, "-o", str(tmp_path / "v.csv"))  # and one as a process
+    assert proc.returncode == 2, proc.stderr
+    _check_one_line(proc.stderr, p, None, None, None)
     _no_output(tmp_path, "v.csv")
 
 
