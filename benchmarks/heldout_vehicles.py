@@ -17,7 +17,8 @@ hour) and on two 60 s drives per preset for each attack family of ``vids reprodu
 median delay, per-sample F1 over the oracle's, isolation).  About 20 s per vehicle on this 2-core
 machine when it is quiet, 70 s when it is loaded.
 
-Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport]``.
+Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport] [--rate 10]
+[--train-seconds 225]``.
 """
 
 from __future__ import annotations
@@ -115,8 +116,9 @@ HELD_OUT = {
 PRESETS = ("urban", "suburban", "highway", "mixed")
 
 
-def run_vehicle(name: str, say=print) -> dict:
-    """Train on the vehicle's normal drives, score the attack-free hour and every family."""
+def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 450.0) -> dict:
+    """Train on the vehicle's normal drives (four of ``train_s`` seconds), score the attack-free hour and every
+    family, everything sampled at ``rate_hz``."""
     from vids.attack import parse_attacks
     from vids.pipeline import train
     from vids.report.vehicles import FAMILIES, score
@@ -124,8 +126,9 @@ def run_vehicle(name: str, say=print) -> dict:
 
     sig = sensor_sigmas(VEHICLES[name].sensors)
     t0 = time.perf_counter()
-    model = train([simulate(p, 450.0, 1000 + i, vehicle=name) for i, p in enumerate(PRESETS)], seed=0)
-    normals = [simulate(p, 900.0, 600 + i, vehicle=name) for i, p in enumerate(PRESETS)]
+    model = train([simulate(p, train_s, 1000 + i, vehicle=name, rate_hz=rate_hz) for i, p in enumerate(PRESETS)],
+                  seed=0)
+    normals = [simulate(p, 900.0, 600 + i, vehicle=name, rate_hz=rate_hz) for i, p in enumerate(PRESETS)]
     verdicts = [model.detect(t) for t in normals]
     normal = score(normals, verdicts, sig)
     tests = sorted({c for v in verdicts for c in v.columns if c.endswith("_alarm")})
@@ -142,7 +145,7 @@ def run_vehicle(name: str, say=print) -> dict:
         traces = []
         for s in (1, 2):
             for p in PRESETS:
-                tr = simulate(p, 60.0, s, attack=attacks, vehicle=name)
+                tr = simulate(p, 60.0, s, attack=attacks, vehicle=name, rate_hz=rate_hz)
                 tr.attrs["channels"] = channels
                 traces.append(tr)
         r = score(traces, [model.detect(t) for t in traces], sig)
@@ -158,6 +161,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", default=",".join(HELD_OUT), help="comma-separated, from " + ", ".join(HELD_OUT))
     ap.add_argument("-o", "--output", default=None, help="write the results as JSON here")
+    ap.add_argument("--rate", type=float, default=20.0, help="sample rate of every drive, Hz (default 20)")
+    ap.add_argument("--train-seconds", type=float, default=450.0,
+                    help="length of each of the four training drives (default 450 s: 30 min in all)")
     args = ap.parse_args()
     names = [v for v in args.vehicles.split(",") if v]
     unknown = [v for v in names if v not in HELD_OUT]
@@ -165,7 +171,7 @@ def main() -> None:
         raise SystemExit(f"heldout_vehicles.py: unknown vehicle(s) {', '.join(unknown)}; choose from "
                          f"{', '.join(HELD_OUT)}")
     VEHICLES.update({n: HELD_OUT[n] for n in names})  # this process only
-    results = {n: run_vehicle(n) for n in names}
+    results = {n: run_vehicle(n, rate_hz=args.rate, train_s=args.train_seconds) for n in names}
     if args.output:
         with open(args.output, "w") as fh:
             json.dump(results, fh, indent=1, default=float)

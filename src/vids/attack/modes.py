@@ -1,8 +1,8 @@
 """The attack modes (docs/design.md, "Attacks"), one small class each, and their registry.
 
 A mode builds the :class:`~vids.attack.base.Plan` that rewrites one channel on the
-active samples (see :mod:`vids.attack.base`); adding a mode is one class here and
-one line in :data:`MODES`.  In the examples a reading ``x`` is attacked from 2 s to
+active samples (see :mod:`vids.attack.base`); adding a mode is one class (here or in a
+file of its own) and one line in :data:`MODES`.  In the examples a reading ``x`` is attacked from 2 s to
 5 s (the window opens at 2 s):
 
 >>> import numpy as np
@@ -26,6 +26,7 @@ one line in :data:`MODES`.  In the examples a reading ``x`` is attacked from 2 s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib import import_module
 from typing import ClassVar
 
 import numpy as np
@@ -179,7 +180,13 @@ class Noise(AttackBase):
         return Plan(_keep(n), np.ones(n), self.value * rng.standard_normal(n))
 
 
-#: mode name -> class; an explicit registry, never a subclass scan
+def _mode(path: str) -> type[AttackBase]:
+    """The mode class ``module:Class`` of a file of its own (one line in :data:`MODES`)."""
+    module, name = path.split(":")
+    return getattr(import_module(module), name)
+
+
+#: mode name -> class; an explicit registry, never a subclass scan (a mode in a file of its own: ``_mode``)
 MODES: dict[str, type[AttackBase]] = {
     "dos": Dos,
     "bias": Bias,
