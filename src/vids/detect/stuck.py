@@ -24,8 +24,14 @@ at limit :math:`L` are
 .. math::
     \mathrm{FA}(L) = \frac{3600}{\Delta t} \lambda q^{L-1}
 
-(maximum-likelihood :math:`q = 1 - m / \sum_j n_j` over the :math:`m` runs seen).  :math:`L` is the
-smallest limit with :math:`\mathrm{FA}(L)` at most :data:`BUDGET` of the model's target, and
+(maximum-likelihood :math:`q = 1 - m / \sum_j n_j` over the :math:`m` runs seen).  Repeats cluster,
+though: a steady yaw rate on a straight road or a steady speed repeats far more often than the
+average run says, so the tail is heavier than one geometric law.  The tail gets its own law: the
+:math:`m_2` runs that reached 2 samples go on with :math:`q_2 = (m_3 + 1) / (m_2 + 2)` (Laplace's
+rule: sparse counts err towards a heavier tail), :math:`\mathrm{FA}_2(L) = \frac{3600}{\Delta t}
+\lambda_2 q_2^{L-2}`.  :math:`L` is the smallest limit with both at most :data:`BUDGET` of the model's
+target (at 10 Hz, the single law gave the yaw rate a limit of 4 samples on a sports saloon whose
+next hour held a run of 4; docs/results.md, "Round 10"), and
 at least :data:`MARGIN` samples beyond the longest run seen; a reading whose limit would
 exceed :data:`MAX_HOLD_S` (a signal that holds its value by design) gets no test (0).
 
@@ -79,6 +85,12 @@ def stuck_limit(runs: np.ndarray, moving_samples: int, dt: float, false_alarms_p
     3
     >>> stuck_limit(np.r_[np.ones(15000), np.full(5000, 2)], 72000, 0.05, 1.0)  # q = 0.2: 9 samples
     9
+
+    The sports saloon's yaw rate at 10 Hz (docs/results.md, "Round 10"): the single law alone gives 4, the
+    tail's 5:
+
+    >>> stuck_limit(np.r_[np.ones(452), np.full(10, 2)], 16790, 0.1, 1.0)
+    5
     """
     if moving_samples <= 0:
         return 0
@@ -86,18 +98,24 @@ def stuck_limit(runs: np.ndarray, moving_samples: int, dt: float, false_alarms_p
     longest = int(runs.max()) if len(runs) else 0
     floor = max(MIN_LIMIT, longest + MARGIN)
     if len(runs):
-        m, total = float(len(runs)), float(runs.sum())
-        q = 1.0 - m / total
-        lam = m / moving_samples
         allowed = BUDGET * false_alarms_per_hour * dt / 3600.0
-        if q <= 0.0:
-            geo = 2
-        elif lam <= allowed:
-            geo = 1
-        else:
-            geo = 1 + int(np.ceil(np.log(allowed / lam) / np.log(q)))
-        floor = max(floor, geo)
+        m, total = float(len(runs)), float(runs.sum())
+        floor = max(floor, _geometric_limit(m / moving_samples, 1.0 - m / total, allowed, 1))
+        # the tail: runs that reached 2 go on as often as they did (Laplace's rule on sparse counts), which
+        # holds where repeats cluster (a straight road, a steady speed) and the overall fit is too light
+        n2, n3 = float((runs >= 2).sum()), float((runs >= 3).sum())
+        floor = max(floor, _geometric_limit(n2 / moving_samples, (n3 + 1.0) / (n2 + 2.0), allowed, 2))
     return 0 if floor * dt > MAX_HOLD_S else int(floor)
+
+
+def _geometric_limit(rate: float, q: float, allowed: float, start: int) -> int:
+    """The least :math:`L` with ``rate * q ** (L - start) <= allowed``: runs that reach ``start`` samples at
+    ``rate`` per moving sample, each going on with probability ``q``."""
+    if rate <= allowed:
+        return start
+    if q <= 0.0:
+        return start + 1
+    return start + int(np.ceil(np.log(allowed / rate) / np.log(q)))
 
 
 def stuck_limits(traces, dt: float, false_alarms_per_hour: float, watched=READINGS) -> tuple[np.ndarray, dict]:
