@@ -159,18 +159,19 @@ def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 45
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--vehicles", default=",".join(HELD_OUT), help="comma-separated, from " + ", ".join(HELD_OUT))
+    ap.add_argument("--vehicles", default=",".join(HELD_OUT),
+                    help="comma-separated, from " + ", ".join(HELD_OUT) + " (catalogue cars also accepted)")
     ap.add_argument("-o", "--output", default=None, help="write the results as JSON here")
     ap.add_argument("--rate", type=float, default=20.0, help="sample rate of every drive, Hz (default 20)")
     ap.add_argument("--train-seconds", type=float, default=450.0,
                     help="length of each of the four training drives (default 450 s: 30 min in all)")
     args = ap.parse_args()
     names = [v for v in args.vehicles.split(",") if v]
-    unknown = [v for v in names if v not in HELD_OUT]
+    unknown = [v for v in names if v not in HELD_OUT and v not in VEHICLES]
     if unknown:
         raise SystemExit(f"heldout_vehicles.py: unknown vehicle(s) {', '.join(unknown)}; choose from "
-                         f"{', '.join(HELD_OUT)}")
-    VEHICLES.update({n: HELD_OUT[n] for n in names})  # this process only
+                         f"{', '.join(HELD_OUT)} (or the catalogue's {', '.join(VEHICLES)}, for the same protocol)")
+    VEHICLES.update({n: HELD_OUT[n] for n in names if n in HELD_OUT})  # this process only
     results = {n: run_vehicle(n, rate_hz=args.rate, train_s=args.train_seconds) for n in names}
     if args.output:
         with open(args.output, "w") as fh:

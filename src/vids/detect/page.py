@@ -147,23 +147,27 @@ class PageTest:
     options = {"page_drift": 0.0, "page_weights": (0.0, 0.0, 1.0), "page_headroom": 3.0}
 
     def _settings(self, settings) -> PageConfig:
+        """The :class:`PageConfig` of the training ``settings`` (TypeError or ValueError when malformed)."""
         o = {k: settings.get(k, v) for k, v in self.options.items()}
-        try:
-            return PageConfig(float(o["page_drift"]), tuple(o["page_weights"]), float(o["page_headroom"]))
-        except (TypeError, ValueError):
-            return PageConfig(np.nan)
+        return PageConfig(float(o["page_drift"]), tuple(o["page_weights"]), float(o["page_headroom"]))
 
     def wanted(self, settings) -> bool:
         return bool(settings.get(self.name, True)) and self._settings(settings).enabled
 
     def settings_problem(self, settings) -> str | None:
-        cfg = self._settings(settings)
-        if not np.isfinite(cfg.drift) and not isinstance(settings.get("page_drift", 0.0), (int, float)):
-            return f"page drift must be a finite number >= 0, got {settings.get('page_drift')!r}"
+        """
+        >>> PageTest().settings_problem({"page_drift": "x"})
+        "page drift and headroom must be numbers and page weights 3 numbers, got 'x', 3.0, (0.0, 0.0, 1.0)"
+        >>> PageTest().settings_problem({"page_drift": 0.2, "page_headroom": 0.5})
+        'page headroom must be a finite number >= 1, got 0.5'
+        """
         try:
+            cfg = self._settings(settings)
             return cfg.problem()
         except (TypeError, ValueError):
-            return f"page weights must be 3 finite numbers, got {settings.get('page_weights')!r}"
+            o = [settings.get(k, v) for k, v in self.options.items()]
+            return (f"page drift and headroom must be numbers and page weights 3 numbers, got "
+                    f"{o[0]!r}, {o[2]!r}, {o[1]!r}")
 
     def calibrate(self, data) -> dict:
         """The false-alarms-per-hour rule on :math:`p_k` over the kernel runs of the window test's
