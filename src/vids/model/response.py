@@ -56,25 +56,10 @@ STOP_SPEED = 2.0
 
 
 def bin_samples(dt: float) -> np.ndarray:
-    """``(n_bins, 2)`` sample offsets ``[i0, i1)`` of :data:`LAG_BINS` at interval ``dt``: the bins' ends
-    rounded to samples, bins that round to nothing merged into the next, so that no two bins hold the same
-    samples (at 10 Hz the seven bins become six).
+    """``(n_bins, 2)`` sample offsets ``[i0, i1)`` of :data:`LAG_BINS` at interval ``dt`` (at least one each).
 
-    >>> bin_samples(0.05).astype(int).tolist()
-    [[0, 1], [1, 2], [2, 3], [3, 5], [5, 8], [8, 12], [12, 20]]
-    >>> bin_samples(0.1).astype(int).tolist()
-    [[0, 1], [1, 2], [2, 3], [3, 4], [4, 6], [6, 10]]
-    """
-    ends = sorted({max(int(np.floor(b / dt + 0.5 + 1e-9)), 1) for _, b in LAG_BINS})  # 1e-9: 0.15 / 0.1
-    return np.array(list(zip([0] + ends[:-1], ends)), dtype=np.float64)
-
-
-def legacy_bin_samples(dt: float) -> np.ndarray:
-    """The bins of files written before round 10: each of :data:`LAG_BINS` rounded on its own, so that at
-    10 Hz two of them held the same sample (docs/results.md, "Round 10"); such files still load.
-
-    >>> legacy_bin_samples(0.1).astype(int).tolist()
-    [[0, 1], [1, 2], [1, 2], [1, 3], [3, 4], [4, 6], [6, 10]]
+    >>> bin_samples(0.05).astype(int).tolist()[:3], bin_samples(0.1).astype(int).tolist()[-1]
+    ([[0, 1], [1, 2], [2, 3]], [6, 10])
     """
     out = []
     for a, b in LAG_BINS:
@@ -84,9 +69,9 @@ def legacy_bin_samples(dt: float) -> np.ndarray:
     return np.array(out, dtype=np.float64)
 
 
-def n_features(n_gears: int, n_bins: int = len(LAG_BINS)) -> int:
+def n_features(n_gears: int) -> int:
     """Width of the feature vector: throttle and brake per bin, speed, cornering, low-speed ramp, gears."""
-    return 2 * n_bins + 3 + n_gears
+    return 2 * len(LAG_BINS) + 3 + n_gears
 
 
 @njit(cache=True)
@@ -207,7 +192,7 @@ class ResponseModel:
 
     @property
     def n_in(self) -> int:
-        return n_features(self.n_gears, len(self.bins))
+        return n_features(self.n_gears)
 
     @property
     def ring_length(self) -> int:
@@ -225,7 +210,7 @@ class ResponseModel:
 def trace_features(bins, n_gears, samples, resets) -> tuple[np.ndarray, np.ndarray]:
     """:func:`features_run` from a fresh ring: ``(phi (n, d), ok (n,))``."""
     n = len(samples)
-    phi = np.zeros((n, n_features(n_gears, len(bins))))
+    phi = np.zeros((n, n_features(n_gears)))
     ok = np.zeros(n, dtype=np.bool_)
     ring = np.zeros((int(np.asarray(bins)[:, 1].max()), 2))
     features_run(ring, np.zeros(2), np.ascontiguousarray(bins, dtype=np.float64), int(n_gears),

@@ -275,7 +275,7 @@ def _kinematic(src, header) -> float:
 def _response(src, header, arrays, dt, key="response"):
     """The command-response model of the header and arrays, checked; (None, None, inf) when absent."""
     from vids.model.net import net_size
-    from vids.model.response import MAX_GEARS, ResponseModel, bin_samples, legacy_bin_samples, n_features
+    from vids.model.response import MAX_GEARS, ResponseModel, bin_samples, n_features
     from vids.pipeline.response import ResponseConfig
 
     rh = header.get(key)
@@ -286,10 +286,10 @@ def _response(src, header, arrays, dt, key="response"):
     n_gears = rh["n_gears"]
     if isinstance(n_gears, bool) or not isinstance(n_gears, int) or not 0 <= n_gears <= MAX_GEARS:
         _fail(src, f"response n_gears must be an integer from 0 to {MAX_GEARS}, got {n_gears!r}")
-    bins = next((b for b in (bin_samples(dt), legacy_bin_samples(dt)) if rh["bins"] == b.tolist()), None)
-    if bins is None:
+    d = n_features(n_gears)
+    bins = bin_samples(dt)
+    if rh["bins"] != bins.tolist():
         _fail(src, f"response lag bins {rh['bins']!r} do not match the sample interval {dt}")
-    d = n_features(n_gears, len(bins))
     hm, hs = rh["hidden_mean"], rh["hidden_scale"]
     for name, h in (("hidden_mean", hm), ("hidden_scale", hs)):
         if isinstance(h, bool) or not isinstance(h, int) or not 1 <= h <= 512:
