@@ -202,6 +202,20 @@ def _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit
 
 
 @njit(cache=True)
+def suspect_from_row(ring, st, alarm, row, offsets, speed, accel, s_response, z_response, dt, window, limit,
+                     kin_threshold):
+    r""":func:`suspect_step` of one sample from the estimator's output ``row`` (the streaming monitor's one
+    call): ``offsets = [residuals, their variances, gated, reset]`` index ``row``; the normalised innovations
+    are :math:`|r_i| / \sqrt{S_{ii}}` (NaN where :math:`S_{ii} \le 0`)."""
+    r, v = offsets[0], offsets[1]
+    ny = np.empty(3)
+    for i in range(3):
+        ny[i] = abs(row[r + i]) / np.sqrt(row[v + i]) if row[v + i] > 0 else np.nan
+    return suspect_step(ring, st, alarm, int(row[offsets[2]]), speed, accel, ny[0], ny[1], ny[2], s_response,
+                        z_response, dt, window, limit, row[offsets[3]] != 0.0, kin_threshold)
+
+
+@njit(cache=True)
 def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response, resets, dt, window, limit,
                 kin_threshold, out):
     """:func:`suspect_step` over whole arrays into ``out`` (int64 bitmasks)."""

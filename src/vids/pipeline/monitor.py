@@ -24,7 +24,7 @@ import numpy as np
 from vids.errors import InputError
 from vids.estimate.gating import gated_names
 from vids.detect.isolate import KINEMATIC as _KINEMATIC
-from vids.detect.isolate import suspect_names, suspect_step, with_lateral
+from vids.detect.isolate import suspect_from_row, suspect_names, with_lateral
 from vids.detect.automatic import PEDAL_REST, automatic_step
 from vids.detect.automatic import new_state as new_auto_state
 from vids.detect.automatic import hold_samples as automatic_hold
@@ -39,6 +39,8 @@ _NAN = float("nan")
 #: gated bitmask -> channel names (precomputed: the step stays allocation-light)
 _GATED = tuple(gated_names(b) for b in range(8))
 _SUSPECT = tuple(suspect_names(b) for b in range(64))
+#: where the suspect rule reads the kernel's output row: residuals, their variances, gated, reset
+_ROW_OFFSETS = np.array([K.O_R, K.O_S, K.O_GATED, K.O_RESET], dtype=np.int64)
 
 
 class Residual(NamedTuple):
@@ -253,10 +255,9 @@ class Monitor:
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
             response = float(res[3])
             s_response, z_response = float(res[1]), float(res[2])
-        ny = [abs(o[K.O_R + i]) / math.sqrt(o[K.O_S + i]) if o[K.O_S + i] > 0 else _NAN for i in range(3)]
-        code = suspect_step(self._iso_ring, self._iso_state, bool(alarm), int(o[K.O_GATED]), values[3], values[5],
-                            ny[0], ny[1], ny[2], s_response, z_response, self.model.sample_interval, self._iso_window, self._iso_limit,
-                            o[K.O_RESET] != 0.0, self._kin_h)
+        code = suspect_from_row(self._iso_ring, self._iso_state, bool(alarm), self._out, _ROW_OFFSETS, values[3],
+                                values[5], s_response, z_response, self.model.sample_interval, self._iso_window,
+                                self._iso_limit, self._kin_h)
         if self._lateral is not None:
             lat = self._lateral.step(values[2], values[2] * values[3], values[2], o[K.O_X], values[4], _NAN,
                                      o[K.O_RESET] != 0.0)
