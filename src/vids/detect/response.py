@@ -223,6 +223,34 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
 
 
 @njit(cache=True)
+def response_step_flat(ring, bins, state, model, layout, throttle, brake, steer, speed, accel, gear, reset, pause):
+    """:func:`response_step` with its state and its model each in one flat array (what the streaming monitor
+    calls per sample: five arrays where :func:`response_step` takes seventeen; the same arithmetic).
+
+    ``layout`` (int64): ``n_gears, hidden_mean, hidden_scale``, then the bounds of ``state``'s parts
+    (``[head, count]``, the test's state, the features, the scratch, the blocked test's state, ``out``: 7
+    bounds) and of ``model``'s (``low, high, mean, scale, theta_mean, theta_scale, target, cfg, gcfg``: 10
+    bounds); :func:`flat_layout` makes it."""
+    s = layout[3:10]
+    m = layout[10:20]
+    response_step(ring, state[s[0]:s[1]], state[s[1]:s[2]], state[s[2]:s[3]], state[s[3]:s[4]], bins, layout[0],
+                  model[m[0]:m[1]], model[m[1]:m[2]], model[m[2]:m[3]], model[m[3]:m[4]], model[m[4]:m[5]],
+                  layout[1], model[m[5]:m[6]], layout[2], model[m[6]:m[7]], model[m[7]:m[8]], model[m[8]:m[9]],
+                  state[s[4]:s[5]], throttle, brake, steer, speed, accel, gear, reset, pause, state[s[5]:s[6]])
+
+
+def flat_layout(n_gears: int, hidden_mean: int, hidden_scale: int, state_sizes, model_sizes) -> np.ndarray:
+    """The ``layout`` of :func:`response_step_flat` from the sizes of the state's six parts and the model's
+    nine.
+
+    >>> flat_layout(0, 8, 4, (2, 6, 3, 9, 5, 7), (3,) * 4 + (10, 10, 6, 8, 6)).tolist()[:10]
+    [0, 8, 4, 0, 2, 8, 11, 20, 25, 32]
+    """
+    bounds = lambda sizes: np.r_[0, np.cumsum(sizes)]  # noqa: E731
+    return np.r_[n_gears, hidden_mean, hidden_scale, bounds(state_sizes), bounds(model_sizes)].astype(np.int64)
+
+
+@njit(cache=True)
 def response_run(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
                  hidden_s, target, cfg, gcfg, gst, samples, resets, pauses, out):
     """:func:`response_step` over rows ``(throttle, brake, steer, speed, accel, gear)`` into ``out`` (n, 7)."""

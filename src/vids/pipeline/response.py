@@ -31,7 +31,8 @@ import pandas as pd
 from vids.detect.calibrate import calibrate_false_alarms_per_hour
 from vids.detect.blocked import STATE_SIZE as BLOCKED_STATE
 from vids.detect.blocked import blocked_config
-from vids.detect.response import STATE_SIZE, response_config, response_run, response_step, scratch_size
+from vids.detect.response import (STATE_SIZE, flat_layout, response_config, response_run, response_step_flat,
+                                  scratch_size)
 
 #: columns of a runner's output
 OUT_SIZE = 7
@@ -213,16 +214,24 @@ class ResponseRunner:
         m = model
         self._fixed = (m.bins, m.n_gears, m.low, m.high, m.mean, m.scale, m.theta_mean, m.hidden_mean,
                        m.theta_scale, m.hidden_scale, m.target, self.cfg, self.gcfg)
+        # streaming: the state's parts are views of one flat array, the model's constants one more
+        # (vids.detect.response.response_step_flat: fewer arguments for numba to type on every sample)
+        d = m.n_in
+        sizes = (2, STATE_SIZE, d, scratch_size(d), BLOCKED_STATE, OUT_SIZE)
+        parts = (m.low, m.high, m.mean, m.scale, m.theta_mean, m.theta_scale, m.target, self.cfg, self.gcfg)
+        self._model = np.ascontiguousarray(np.concatenate([np.asarray(p, dtype=np.float64) for p in parts]))
+        self._layout = flat_layout(m.n_gears, m.hidden_mean, m.hidden_scale, sizes, [len(p) for p in parts])
+        self._bins = np.ascontiguousarray(m.bins, dtype=np.float64)
+        self._flat = np.zeros(sum(sizes))
+        bounds = self._layout[3:10]
+        (self.head_count, self.state, self.phi, self.scratch, self.blocked_state, self.out) = (
+            self._flat[a:b] for a, b in zip(bounds[:-1], bounds[1:]))
         self.reset()
 
     def reset(self) -> None:
-        self.ring, self.head_count = self.model.new_state()
-        self.state = np.zeros(STATE_SIZE)
-        self.blocked_state = np.zeros(BLOCKED_STATE)
+        self.ring = self.model.new_state()[0]
+        self._flat[:] = 0.0
         self.blocked_state[-1] = 1e9
-        self.phi = np.zeros(self.model.n_in)
-        self.scratch = np.zeros(scratch_size(self.model.n_in))
-        self.out = np.zeros(OUT_SIZE)
 
     def run(self, samples: np.ndarray, resets: np.ndarray, pauses: np.ndarray | None = None) -> np.ndarray:
         """``(n, 7)``: ``e, sigma, z, p, alarm, G, blocked alarm`` per row of ``(n, 6)`` samples; where
@@ -235,8 +244,8 @@ class ResponseRunner:
         return out
 
     def step(self, throttle, brake, steer, speed, accel, gear, reset, pause: bool = False) -> np.ndarray:
-        response_step(self.ring, self.head_count, self.state, self.phi, self.scratch, *self._fixed,
-                      self.blocked_state, throttle, brake, steer, speed, accel, gear, reset, pause, self.out)
+        response_step_flat(self.ring, self._bins, self._flat, self._model, self._layout, throttle, brake, steer,
+                           speed, accel, gear, reset, pause)
         return self.out
 
 
