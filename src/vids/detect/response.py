@@ -246,8 +246,8 @@ def flat_layout(n_gears: int, hidden_mean: int, hidden_scale: int, state_sizes, 
     >>> flat_layout(0, 8, 4, (2, 6, 3, 9, 5, 7), (3,) * 4 + (10, 10, 6, 8, 6)).tolist()[:10]
     [0, 8, 4, 0, 2, 8, 11, 20, 25, 32]
     """
-    bounds = lambda sizes: np.r_[0, np.cumsum(sizes)]  # noqa: E731
-    return np.r_[n_gears, hidden_mean, hidden_scale, bounds(state_sizes), bounds(model_sizes)].astype(np.int64)
+    return np.r_[n_gears, hidden_mean, hidden_scale, 0, np.cumsum(state_sizes), 0,
+                 np.cumsum(model_sizes)].astype(np.int64)
 
 
 @njit(cache=True)

@@ -46,8 +46,9 @@ class CalibrationData:
     """What a test is calibrated on: the attack-free training drives and the model fitted so far.
 
     ``record`` collects calibration records (``model.training["calibration"]``); :meth:`segments` gives
-    every attack-free, complete, contiguous stretch with a reset at its first sample, :meth:`outputs` the
-    estimator's outputs over one, and :meth:`rule` the false-alarms-per-hour threshold (:func:`vids.detect.calibrate.calibrate`) of per-sample statistics.
+    every attack-free, complete, contiguous stretch with a reset at its first sample, :meth:`kernel_outputs`
+    the estimator's outputs over the window test's calibration segments, and :meth:`rule` the
+    false-alarms-per-hour threshold (:func:`vids.detect.calibrate.calibrate`) of per-sample statistics.
     """
 
     model: object
@@ -62,18 +63,10 @@ class CalibrationData:
     pieces: Mapping = field(default_factory=dict)
 
     def kernel_outputs(self, method: str) -> list[tuple[np.ndarray, np.ndarray]]:
-        """``(out, keep)`` for every segment the window test's ``t1`` is calibrated on: a test calibrated on
-        the same kernel runs gets the thresholds of the same samples (computed here when training gave
-        none: the segments of :meth:`segments` after :data:`~vids.pipeline.training.WARMUP_S`)."""
+        """``(out, keep)`` for every segment the window test's ``t1`` is calibrated on (training hands them
+        over): a test calibrated on the same kernel runs gets the thresholds of the same samples."""
         if method not in self.pieces:
-            from vids.pipeline.training import WARMUP_S
-
-            least = int(self.model.detector.window)
-            runs = []
-            for seg, _, warm in self.segments(WARMUP_S, least=least):
-                out = self.outputs(seg, method)
-                runs.append((out, np.arange(len(out)) >= warm))
-            self.pieces = {**self.pieces, method: runs}
+            raise ValueError(f"no kernel runs of {method!r} to calibrate on (vids.train hands them over)")
         return self.pieces[method]
 
     def segments(self, warmup_s: float, least: int = 0) -> Iterator[tuple[pd.DataFrame, np.ndarray, int]]:
@@ -88,13 +81,6 @@ class CalibrationData:
                 resets[0] = True
                 yield tr.iloc[rows], resets, warm
 
-    def outputs(self, segment: pd.DataFrame, method: str = "ukf-mlp") -> np.ndarray:
-        """The kernel's outputs (:mod:`vids.pipeline.kernel`) over one segment, from a fresh state."""
-        from vids.pipeline.model import run_trace
-
-        cfg, mats = self.model.kernel_config(method, threshold=0.0)  # the window test's t1 may not be set yet
-        return run_trace(self.model.new_state(), cfg, mats, segment)
-
     def rule(self, pieces: list):
         """The calibration result of the statistics ``pieces`` (an alarm where a statistic exceeds it)."""
         from vids.detect.calibrate import calibrate
@@ -103,13 +89,13 @@ class CalibrationData:
                          self.detector.false_alarms_per_hour, self.detector.false_alarm_rate)
 
 
-#: name -> test, in the order they run; an explicit registry, never a subclass scan
 def _test(path: str) -> AlarmTest:
     """The test ``module:Class``, made (one line per test in :data:`ALARM_TESTS`)."""
     module, name = path.split(":")
     return getattr(import_module(module), name)()
 
 
+#: name -> test, in the order they run; an explicit registry, never a subclass scan
 ALARM_TESTS: dict[str, AlarmTest] = {
     "page": _test("vids.detect.page:PageTest"),
     "step": _test("vids.detect.step:StepTest"),

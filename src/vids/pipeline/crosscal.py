@@ -69,7 +69,8 @@ def held_out_statistics(sub, tests, dt: float):
     from vids.pipeline.registry import METHODS
     from vids.pipeline.response import ResponseRunner, _resets, response_samples
 
-    stats = {m: {"window": [], "response": [], "lateral": [], "blocked": [], "alarm_tests": {}} for m in METHODS}
+    # per method: statistic -> pieces; an alarm test's under "alarm/<name>"
+    stats = {m: {"window": [], "response": [], "lateral": [], "blocked": []} for m in METHODS}
     for _, tr in tests:
         for rows, warm in _pieces(tr, dt):
             piece = tr.iloc[rows].reset_index(drop=True)
@@ -80,7 +81,7 @@ def held_out_statistics(sub, tests, dt: float):
                 for name, test, params in active(sub, method):  # the alarm tests that are cross-fitted (Page)
                     held = test.held_out(sub, params, v, method)
                     if held is not None:
-                        s["alarm_tests"].setdefault(name, []).append(held[warm:])
+                        s.setdefault("alarm/" + name, []).append(held[warm:])
                 runner = sub.response_runner(method)
                 if runner is not None:
                     runner = ResponseRunner(sub.response, sub.response_config, np.inf, dt, "brake" not in sub.channels,
@@ -117,12 +118,8 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
             merged = st
         else:
             for m in merged:
-                for k in merged[m]:
-                    if k == "alarm_tests":
-                        for name, pieces in st[m][k].items():
-                            merged[m][k].setdefault(name, []).extend(pieces)
-                    else:
-                        merged[m][k] += st[m][k]
+                for k, pieces in st[m].items():
+                    merged[m].setdefault(k, []).extend(pieces)
     d = model.detector
     target, rate = d.false_alarms_per_hour, d.false_alarm_rate
     methods = dict(model.methods)
@@ -135,7 +132,7 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
     tests = dict(model.alarm_tests)
     for m in model.methods:
         for name, test, _ in active(model, m):
-            pieces = merged[m]["alarm_tests"].get(name)
+            pieces = merged[m].get("alarm/" + name)
             if pieces:
                 acal = calibrate(pieces, [np.ones_like(x) for x in pieces], 0.0, dt, target, rate)
                 tests[name] = test.raised(tests[name], m, acal.threshold, raise_cap)

@@ -178,10 +178,8 @@ def _coverage_gaps(src, header) -> tuple:
     """The training coverage's gaps (:mod:`vids.model.coverage`): ``[pedal, low, high or null]`` each."""
     gaps = header.get("coverage_gaps", [])
     ok = isinstance(gaps, list) and all(
-        isinstance(g, list) and len(g) == 3 and g[0] in ("throttle", "brake")
-        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in g[1:2])
-        and (g[2] is None or (isinstance(g[2], (int, float)) and not isinstance(g[2], bool)))
-        and math.isfinite(g[1]) and g[1] >= 0 and (g[2] is None or (math.isfinite(g[2]) and g[2] > g[1]))
+        isinstance(g, list) and len(g) == 3 and g[0] in ("throttle", "brake") and _is_number(g[1]) and g[1] >= 0
+        and (g[2] is None or (_is_number(g[2]) and g[2] > g[1]))
         for g in gaps)
     if not ok:
         _fail(src, f"coverage_gaps must be a list of [pedal, low, high or null] with 0 <= low < high, got {gaps!r}")

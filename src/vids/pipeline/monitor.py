@@ -137,10 +137,10 @@ class Monitor:
         self._unseen = model.unseen_brake_for(method)
         self._unseen_ring, self._unseen_state = new_unseen_state(model.detector.window)
         self._w_accel = float(model.detector.w1[2])
-        self._alarm_streams = [test.stream(model, params, method) for _, test, params in active(model, method)]
+        streams = {name: test.stream(model, params, method) for name, test, params in active(model, method)}
+        self._alarm_streams = list(streams.values())
         #: the stream whose statistic the verdicts report as ``page`` (None: the Page test is off)
-        self._page = next((st for (name, _, _), st in zip(active(model, method), self._alarm_streams)
-                           if name == "page"), None)
+        self._page = streams.get("page")
         self._stuck = np.full((3, 2), np.nan)
 
     @property
