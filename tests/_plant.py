@@ -98,3 +98,15 @@ def trained_model(**config):
         opts = {"epochs": 60, "profile": "paper", **config}  # tests name the robust profile where they mean it
         _MODEL[key] = vids.train([drive(150.0, seed=s) for s in (1, 2, 3)], seed=0, **opts)
     return _MODEL[key]
+
+
+def simulated_robust_model():
+    """The default detector trained on three simulated drives of the embedded car (urban, suburban, highway:
+    stops included), cached for the test session."""
+    import vids
+    from vids.simulate import simulate
+
+    if "simulated" not in _MODEL:
+        drives = [simulate(p, duration=150, seed=40 + i) for i, p in enumerate(("urban", "suburban", "highway"))]
+        _MODEL["simulated"] = vids.train(drives, seed=0, profile="robust")
+    return _MODEL["simulated"]

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from _plant import simulated_robust_model
 import vids
 from vids.detect.page import CLAMP, PageConfig, page_statistic
 from vids.errors import SpecError
@@ -61,8 +62,7 @@ def test_absurd_residuals_stay_finite_and_the_cap_clears_the_alarm():
 
 @pytest.fixture(scope="module")
 def robust_model():
-    drives = [simulate(p, duration=150, seed=40 + i) for i, p in enumerate(("urban", "suburban", "highway"))]
-    return vids.train(drives, seed=0, profile="robust")
+    return simulated_robust_model()
 
 
 def test_robust_profile_has_a_calibrated_page_test(robust_model, tmp_path):

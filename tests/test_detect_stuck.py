@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from _plant import drive, trained_model
-from vids.detect.stuck import MAX_HOLD_S, MIN_LIMIT, repeat_runs, stuck_limit, stuck_run
+from vids.detect.stuck import MAX_HOLD_S, MIN_LIMIT, repeat_runs, stuck_limit, stuck_run, stuck_state
 
 
 @given(st.lists(st.integers(0, 3), min_size=1, max_size=200))
@@ -42,10 +42,10 @@ def test_kernel_counts_only_while_moving_and_forgets_at_a_reset():
     resets = np.zeros(n, bool)
     resets[0] = True
     out = np.zeros(n, dtype=np.int64)
-    stuck_run(np.full((3, 2), np.nan), np.array([3.0, 0.0, 3.0]), speed_hat, readings, resets, out)
+    stuck_run(stuck_state(), np.array([3.0, 0.0, 3.0]), speed_hat, readings, resets, out)
     assert (out[:13] == 0).all() and (out[13:20] == 4).all() and (out[20:] == 0).all()
     resets[16] = True
-    stuck_run(np.full((3, 2), np.nan), np.array([3.0, 0.0, 3.0]), speed_hat, readings, resets, out)
+    stuck_run(stuck_state(), np.array([3.0, 0.0, 3.0]), speed_hat, readings, resets, out)
     assert (out[16:19] == 0).all() and out[19] == 4
 
 

@@ -76,7 +76,9 @@ def test_robust_catches_speed_dos_pulses_at_the_calibrated_threshold(model):
 
 
 def test_gating_fixes_the_state_following_a_zeroed_speed(model):
-    """Same model without the gate: the state follows the zeroed reading and the F1 falls."""
+    """Same model without the gate: the state follows the zeroed reading and the F1 falls.  Both without the
+    drop test, which flags a speed zeroed at a crawl whatever the state does."""
+    model = dataclasses.replace(model, alarm_tests={k: v for k, v in model.alarm_tests.items() if k != "drop"})
     ungated = dataclasses.replace(model, gating=dataclasses.replace(model.gating, gate=0.0))
     attack = "dos-sensor:speed" + PWM
     assert _evaluate(model, attack).optimal.f1 > _evaluate(ungated, attack).optimal.f1 + 0.1

@@ -12,7 +12,11 @@ then, for a few samples, never for long.  The test counts, per reading :math:`c`
 
 (:math:`\hat v` the filter's speed, which a gated or zeroed speed reading does not move;
 below :data:`MIN_SPEED` a parked car's readings may rest) and alarms while
-:math:`n_k^c \ge L^c`, naming the reading :math:`c`.  It needs no vehicle model, so it
+:math:`n_k^c \ge L^c`, naming the reading :math:`c`.  A car that rolls slowly (:data:`SLOW_SPEED` to
+:data:`MIN_SPEED`) has a band of its own, with limits from the training drives' runs in it: some
+accelerometers repeat more there, some do not (on the i3 the runs are as short as above walking pace,
+and half the accelerometer DoS pulses it missed were there; docs/results.md, "Round 11").  A run is held to
+the most lenient limit of the bands it spans; a reading without a slow-band limit rests there as below it.  It needs no vehicle model, so it
 carries over to any vehicle; it is blind to an attack that keeps the reading moving
 (a bias, a scale, a replay of varying values) -- the other tests' work.
 
@@ -39,7 +43,7 @@ Examples
 --------
 An accelerometer that reads 0 from the second sample on, limit 3 samples:
 
->>> st = np.full((3, 2), np.nan); lim = np.array([3.0, 0.0, 3.0])
+>>> st = stuck_state(); lim = np.array([3.0, 0.0, 3.0, 0.0, 0.0, 0.0])
 >>> [stuck_step(st, lim, 10.0, 10.0 + k, 0.0, a) for k, a in enumerate((0.5, 0.0, 0.0, 0.0, 0.0, 0.3))]
 [0, 0, 0, 0, 4, 0]
 """
@@ -53,8 +57,14 @@ from numba import njit
 BITS = (1, 2, 4)
 #: readings the test watches, in the kernel's order
 READINGS = ("speed", "yaw_rate", "accel")
-#: below this filter speed (m/s) a reading may rest: no evidence
+#: above this filter speed (m/s) the car moves: the moving band
 MIN_SPEED = 1.5
+#: between this and :data:`MIN_SPEED` (m/s) the slow band, with limits of its own; below it a reading may rest
+SLOW_SPEED = 0.3
+#: the slow band needs this much attack-free driving in it (s), else it gets no test
+MIN_SLOW_S = 60.0
+#: the limits: speed, yaw rate, accel in the moving band, then the same in the slow band
+LIMITS_SIZE = 6
 #: share of the false-alarm target this test may spend
 BUDGET = 0.1
 #: the limit is at least this many samples beyond the longest attack-free run
@@ -119,39 +129,53 @@ def _geometric_limit(rate: float, q: float, allowed: float, start: int) -> int:
 
 
 def stuck_limits(traces, dt: float, false_alarms_per_hour: float, watched=READINGS) -> tuple[np.ndarray, dict]:
-    """Limits ``[speed, yaw_rate, accel]`` (samples, 0: no test) from attack-free ``traces`` for the
-    ``watched`` readings, and a record."""
-    limits = np.zeros(3)
+    """Limits (samples, 0: no test; :data:`LIMITS_SIZE`: ``[speed, yaw_rate, accel]`` in the moving band, then in
+    the slow band) from attack-free ``traces`` for the ``watched`` readings, and a record.  The slow band watches
+    the yaw rate and the accelerometer; a speed reading that falls to 0 there is the drop test's
+    (:mod:`vids.detect.drop`)."""
+    limits = np.zeros(LIMITS_SIZE)
     record = {}
-    for i, name in enumerate(READINGS):
-        if name not in watched or not all(name in tr.columns for tr in traces):
-            continue
-        runs, moving = [], 0
-        for tr in traces:
-            mv = tr["speed"].to_numpy(dtype=np.float64) > MIN_SPEED
-            moving += int(mv.sum())
-            runs.append(repeat_runs(tr[name].to_numpy(dtype=np.float64), mv))
-        r = np.concatenate(runs) if runs else np.zeros(0, dtype=int)
-        limits[i] = stuck_limit(r, moving, dt, false_alarms_per_hour)
-        record[name] = {"limit": int(limits[i]), "runs": int(len(r)), "longest": int(r.max()) if len(r) else 0,
-                        "moving_samples": moving}
+    bands = (("", lambda v: v > MIN_SPEED, 0), ("slow", lambda v: (v > SLOW_SPEED) & (v <= MIN_SPEED), MIN_SLOW_S))
+    for b, (label, in_band, least_s) in enumerate(bands):
+        for i, name in enumerate(READINGS):
+            if name not in watched or not all(name in tr.columns for tr in traces) or (b and name == "speed"):
+                continue
+            runs, moving = [], 0
+            for tr in traces:
+                mv = in_band(tr["speed"].to_numpy(dtype=np.float64))
+                moving += int(mv.sum())
+                runs.append(repeat_runs(tr[name].to_numpy(dtype=np.float64), mv))
+            r = np.concatenate(runs) if runs else np.zeros(0, dtype=int)
+            limits[3 * b + i] = stuck_limit(r, moving, dt, false_alarms_per_hour) if moving * dt >= least_s else 0
+            record[f"{name} {label}".strip()] = {"limit": int(limits[3 * b + i]), "runs": int(len(r)),
+                                                 "longest": int(r.max()) if len(r) else 0, "moving_samples": moving}
     return limits, record
 
 
 @njit(cache=True)
 def stuck_step(st, limits, speed_hat, speed, yaw_rate, accel):
-    """One sample; ``st`` ``(3, 2)`` = last value and run per reading (mutated); returns the suspect bits
+    """One sample; ``st`` ``(3, 3)`` = last value, run and the run's limit per reading (mutated); ``limits``
+    :data:`LIMITS_SIZE` (the moving band's, then the slow band's; 3: no slow band); returns the suspect bits
     of the readings stuck at their limit (0: none)."""
-    moving = speed_hat > MIN_SPEED
+    band = 0 if speed_hat > MIN_SPEED else (1 if speed_hat > SLOW_SPEED else -1)
     code = 0
     for i in range(3):
         y = speed if i == 0 else (yaw_rate if i == 1 else accel)
-        if moving and np.isfinite(y) and y == st[i, 0]:
+        lim = 0.0
+        if band == 0:
+            lim = limits[i]
+        elif band == 1 and limits.shape[0] == LIMITS_SIZE:
+            lim = limits[3 + i]
+        counted = band == 0 or lim > 0.0  # a reading with no test in the slow band rests there
+        lim = lim if lim > 0.0 else np.inf
+        if counted and np.isfinite(y) and y == st[i, 0]:
             st[i, 1] = (st[i, 1] if np.isfinite(st[i, 1]) else 0.0) + 1.0
+            st[i, 2] = max(st[i, 2], lim)  # held to the most lenient limit of the speeds it spans
         else:
             st[i, 1] = 0.0
+            st[i, 2] = lim
         st[i, 0] = y
-        if limits[i] > 0.0 and st[i, 1] >= limits[i]:
+        if st[i, 1] >= st[i, 2]:
             code |= 1 << i
     return code
 
@@ -164,3 +188,10 @@ def stuck_run(st, limits, speed_hat, readings, resets, out):
             st[:, 0] = np.nan
             st[:, 1] = 0.0
         out[k] = stuck_step(st, limits, speed_hat[k], readings[k, 0], readings[k, 1], readings[k, 2])
+
+
+def stuck_state() -> np.ndarray:
+    """A fresh state for :func:`stuck_step`."""
+    st = np.full((3, 3), np.nan)
+    st[:, 1] = 0.0
+    return st

@@ -24,7 +24,7 @@ suspect codes) is wired in :mod:`vids.pipeline.verdicts` by hand.  The window CU
 kernel (:mod:`vids.pipeline.kernel`): its statistic is computed in the same loop as the filter step.
 
 >>> list(ALARM_TESTS)
-['page', 'step']
+['page', 'step', 'drop']
 >>> ALARM_TESTS["step"].methods
 ('ukf-mlp',)
 """
@@ -99,6 +99,7 @@ def _test(path: str) -> AlarmTest:
 ALARM_TESTS: dict[str, AlarmTest] = {
     "page": _test("vids.detect.page:PageTest"),
     "step": _test("vids.detect.step:StepTest"),
+    "drop": _test("vids.detect.drop:DropTest"),
 }
 
 

@@ -133,8 +133,8 @@ class Model:
     lateral_threshold: float = float("inf")
     #: the kinematic test's threshold (m/s^2; inf when off; :mod:`vids.detect.isolate`)
     kinematic_threshold: float = float("inf")
-    #: the stuck-reading test's limits (samples, per reading speed, yaw rate, accel; 0: none; empty when off;
-    #: :mod:`vids.detect.stuck`)
+    #: the stuck-reading test's limits (samples, per reading speed, yaw rate, accel while moving, then rolling
+    #: slowly; 3 in files from before the slow band; 0: none; empty when off; :mod:`vids.detect.stuck`)
     stuck_limits: tuple = ()
     #: the alarm tests that are on (:mod:`vids.pipeline.alarms`): name -> their calibrated parameters
     alarm_tests: Mapping = field(default_factory=dict)
@@ -356,9 +356,9 @@ class Model:
 
     def stuck_for(self, method: str = DEFAULT_METHOD):
         """The stuck-reading test's limits for ``method`` (the learned estimator only), or None when off."""
-        if method != "ukf-mlp" or len(self.stuck_limits) != 3 or not any(self.stuck_limits):
+        if method != "ukf-mlp" or len(self.stuck_limits) not in (3, 6) or not any(self.stuck_limits):
             return None
-        return np.asarray(self.stuck_limits, dtype=np.float64)
+        return np.r_[np.asarray(self.stuck_limits, dtype=np.float64), np.zeros(6 - len(self.stuck_limits))]
 
     def kinematic_for(self, method: str = DEFAULT_METHOD) -> float:
         """The kinematic test's threshold for ``method`` (the learned estimator only; inf otherwise)."""

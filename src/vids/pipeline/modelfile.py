@@ -157,7 +157,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "unseen_brake": bool(model.unseen_brake),
         "alarm_tests": {name: dict(params) for name, params in model.alarm_tests.items()},
         "coverage_gaps": [[p, lo, hi if math.isfinite(hi) else None] for p, lo, hi in model.coverage_gaps],
-        "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) == 3 else None,
+        "stuck_limits": [int(v) for v in model.stuck_limits] if len(model.stuck_limits) in (3, 6) else None,
         "arrays": {k: list(v.shape) for k, v in arrays.items()},
         "arrays_sha256": arrays_sha256,
     })
@@ -252,9 +252,9 @@ def _stuck(src, header) -> tuple:
     v = header.get("stuck_limits")
     if v is None:
         return ()
-    if (not isinstance(v, list) or len(v) != 3
+    if (not isinstance(v, list) or len(v) not in (3, 6)  # 3: a file from before the slow band
             or not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= 100000 for x in v)):
-        _fail(src, f"stuck_limits must be a list of 3 integers from 0 to 100000 or null, got {v!r}")
+        _fail(src, f"stuck_limits must be a list of 3 or 6 integers from 0 to 100000 or null, got {v!r}")
     return tuple(float(x) for x in v)
 
 

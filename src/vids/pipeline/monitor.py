@@ -31,7 +31,7 @@ from vids.detect.automatic import hold_samples as automatic_hold
 from vids.detect.standstill import stopping
 from vids.detect.unseen_brake import new_state as new_unseen_state
 from vids.detect.unseen_brake import page_accel_step, unseen_step
-from vids.detect.stuck import stuck_step
+from vids.detect.stuck import stuck_state, stuck_step
 from vids.pipeline import kernel as K
 from vids.pipeline.alarms import active
 
@@ -141,7 +141,7 @@ class Monitor:
         self._alarm_streams = list(streams.values())
         #: the stream whose statistic the verdicts report as ``page`` (None: the Page test is off)
         self._page = streams.get("page")
-        self._stuck = np.full((3, 2), np.nan)
+        self._stuck = stuck_state()
 
     @property
     def threshold(self) -> float:
@@ -178,7 +178,7 @@ class Monitor:
             self._lateral.reset()
         self._iso_ring[:] = 0.0
         self._iso_state[:] = 0.0
-        self._stuck[:] = np.nan
+        self._stuck[:] = stuck_state()
         self._auto[:] = new_auto_state()
         if self._gap is not None:
             self._gap.reset()

@@ -59,7 +59,8 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
         limits, record = stuck_limits([tr for _, tr in loaded], dt, det_cfg.false_alarms_per_hour, watched)
         calibration["ukf-mlp/stuck"] = record
         model = replace(model, stuck_limits=tuple(float(v) for v in limits))
-        say("stuck-reading test: limits %s samples" % ", ".join(f"{n} {int(v)}" for n, v in zip(READINGS, limits)))
+        say("stuck-reading test: limits %s samples; rolling slowly %s" % tuple(
+            ", ".join(f"{n} {int(v)}" for n, v in zip(READINGS, part)) for part in (limits[:3], limits[3:])))
     return model
 
 

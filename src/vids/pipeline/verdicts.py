@@ -156,11 +156,11 @@ def stuck_codes(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAU
     limits = model.stuck_for(method)
     if limits is None:
         return None
-    from vids.detect.stuck import stuck_run
+    from vids.detect.stuck import stuck_run, stuck_state
 
     readings = np.ascontiguousarray(trace[["speed", "yaw_rate", "accel"]].to_numpy(dtype=np.float64))
     codes = np.zeros(len(out), dtype=np.int64)
-    stuck_run(np.full((3, 2), np.nan), limits, np.ascontiguousarray(out[:, K.O_X]), readings,
+    stuck_run(stuck_state(), limits, np.ascontiguousarray(out[:, K.O_X]), readings,
               np.ascontiguousarray(out[:, K.O_RESET] != 0.0), codes)
     return codes
 
