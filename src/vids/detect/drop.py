@@ -46,6 +46,8 @@ A stop: the last reading before zero, less the braking the accelerometer reads o
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -78,15 +80,17 @@ def drop_statistics(speed: np.ndarray, accel: np.ndarray, dt: float) -> tuple[np
 
 @njit(cache=True)
 def drop_step(st, speed, accel, dt, limit, hold, reset):
-    """One sample; ``st`` :data:`STATE_SIZE` (mutated); returns the alarm."""
+    """One sample; ``st`` :data:`STATE_SIZE` (mutated: an array, or a list in plain Python, as the stream
+    runs it: ``drop_step.py_func``, cheaper than a compiled call for this little arithmetic); returns the
+    alarm."""
     if reset:
-        st[0] = np.nan
+        st[0] = math.nan
         st[1] = -1.0
     prev = st[0]
     st[0] = speed
     if speed == 0.0:
-        brake = -accel if np.isfinite(accel) and accel < 0.0 else 0.0
-        if np.isfinite(prev) and prev != 0.0 and abs(prev) - dt * brake > limit:
+        brake = -accel if math.isfinite(accel) and accel < 0.0 else 0.0
+        if math.isfinite(prev) and prev != 0.0 and abs(prev) - dt * brake > limit:
             st[1] = 0.0
         elif st[1] >= 0.0:
             st[1] += 1.0
@@ -165,13 +169,15 @@ class DropStream:
     statistic = 0.0
 
     def __init__(self, dt, limit, hold):
-        self._args = (dt, limit, hold)
-        self._state = np.zeros(STATE_SIZE)
-        self.reset()
+        self._args = (float(dt), float(limit), float(hold))
+        self._state = [math.nan, -1.0]
 
     def reset(self) -> None:
-        self._state[0] = np.nan
-        self._state[1] = -1.0
+        self._state[:] = [math.nan, -1.0]
 
     def step(self, values, out, restart, abstain, r_accel) -> bool:
-        return bool(drop_step(self._state, values[3], values[5], *self._args, restart))
+        return _drop_step(self._state, float(values[3]), float(values[5]), *self._args, bool(restart))
+
+
+#: the same step in plain Python, for the stream (one sample's arithmetic costs less than a compiled call)
+_drop_step = drop_step.py_func
