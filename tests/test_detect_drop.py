@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from _plant import simulated_robust_model
 import vids
-from vids.detect.drop import DropTest, drop_run, drop_statistics
+from vids.detect.drop import DropTest, drop_run, drop_state, drop_statistics
 from vids.detect.stuck import stuck_run, stuck_state
 from vids.simulate import simulate
 
@@ -20,7 +20,7 @@ def test_the_alarm_starts_exactly_where_the_statistic_passes_the_limit(values, l
     a = np.linspace(-2.0, 1.0, len(v))
     d, _ = drop_statistics(v, a, 0.05)
     hit = np.zeros(len(v), np.bool_)
-    drop_run(np.array([np.nan, -1.0]), v, a, np.r_[True, np.zeros(len(v) - 1, np.bool_)], 0.05, limit, 1000, hit)
+    drop_run(drop_state(), v, a, np.r_[True, np.zeros(len(v) - 1, np.bool_)], 0.05, limit, 1000, hit)
     starts = np.flatnonzero(hit & ~np.r_[False, hit[:-1]])
     assert starts.tolist() == np.flatnonzero(d > limit).tolist()
     assert (v[hit] == 0.0).all()  # on only while the reading is zero
@@ -29,7 +29,7 @@ def test_the_alarm_starts_exactly_where_the_statistic_passes_the_limit(values, l
 def test_the_alarm_lasts_while_the_reading_is_zero_at_most_its_hold():
     v = np.r_[0.8, np.zeros(10), 0.5]
     hit = np.zeros(len(v), np.bool_)
-    drop_run(np.array([np.nan, -1.0]), v, np.zeros(len(v)), np.r_[True, np.zeros(len(v) - 1, np.bool_)], 0.05, 0.05,
+    drop_run(drop_state(), v, np.zeros(len(v)), np.r_[True, np.zeros(len(v) - 1, np.bool_)], 0.05, 0.05,
              4, hit)
     assert hit.astype(int).tolist() == [0, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0]
 
@@ -92,3 +92,22 @@ def test_training_records_both_bands_and_the_file_keeps_them(model, tmp_path):
     model.save(tmp_path / "m.vids")
     back = vids.load_model(tmp_path / "m.vids")
     assert back.stuck_limits == model.stuck_limits and back.alarm_tests["drop"] == model.alarm_tests["drop"]
+
+
+@pytest.mark.parametrize("seconds,has_band", [(90.0, True), (30.0, False)])
+def test_the_slow_band_gets_limits_only_from_enough_slow_driving(seconds, has_band):
+    import pandas as pd
+
+    from vids.detect.stuck import MIN_SLOW_S, stuck_limits
+
+    dt, rng = 0.05, np.random.default_rng(3)
+    n_slow, n_fast = int(seconds / dt), 20000
+    speed = np.r_[np.full(n_slow, 1.0), np.full(n_fast, 12.0)]
+    noisy = lambda n: np.round(rng.normal(0.0, 0.05, n), 2)  # noqa: E731 (quantised: it repeats now and then)
+    tr = pd.DataFrame({"speed": speed + np.r_[np.zeros(n_slow), noisy(n_fast)], "yaw_rate": noisy(len(speed)),
+                       "accel": noisy(len(speed))})
+    limits, rec = stuck_limits([tr], dt, 1.0)
+    assert (seconds >= MIN_SLOW_S) == has_band
+    assert limits[3] == 0  # never the speed: the drop test's
+    assert (limits[5] > 0) == has_band and (limits[4] > 0) == has_band
+    assert rec["accel slow"]["moving_samples"] == n_slow and limits[2] > 0

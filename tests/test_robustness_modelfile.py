@@ -263,6 +263,9 @@ def _edit(header, dotted: str, value):
                               "thresholds": {"ukf-mlp": 1.0}}}, "page thresholds must map"),
     ("alarm_tests", {"page": {"drift": 0.0, "weights": [0, 0, 1], "headroom": 3.0,
                               "thresholds": {"ukf-mlp": 1.0, "kf-physics": 1.0}}}, "page drift must be positive"),
+    ("alarm_tests", {"drop": {"limit": -1.0, "stops": 2}}, "drop test takes a limit"),
+    ("alarm_tests", {"drop": {"limit": 0.3, "stops": 2.5}}, "drop test takes a limit"),
+    ("stuck_limits", [5, 5, 5, 0], "stuck_limits must be a list of 3 or 6"),
     ("coverage_gaps", [["clutch", 0.0, 5.0]], "coverage_gaps"),
     ("coverage_gaps", [["brake", 10.0, 5.0]], "coverage_gaps"),
     ("coverage_gaps", [["brake", True, None]], "coverage_gaps"),
@@ -308,6 +311,17 @@ def test_a_file_from_before_the_page_test_moved_behind_the_seam_keeps_it(saved, 
     write_model(path, old, blob)
     with pytest.raises(ModelFileError, match="page weights"):
         vids.load_model(path)
+
+
+def test_a_file_from_before_the_slow_band_keeps_three_stuck_limits(saved, tmp_path):
+    _, header, blob, _ = saved
+    old = copy.deepcopy(header)
+    old["stuck_limits"] = [5, 4, 5]
+    path = tmp_path / "old.vids"
+    write_model(path, old, blob)
+    model = vids.load_model(path)
+    assert model.stuck_limits == (5.0, 4.0, 5.0)
+    assert model.stuck_for().tolist() == [5.0, 4.0, 5.0, 0.0, 0.0, 0.0]  # no slow band: it rests there
 
 
 def test_other_files_posing_as_models(saved, tmp_path):

@@ -26,7 +26,6 @@ file of its own) and one line in :data:`MODES`.  In the examples a reading ``x``
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import import_module
 from typing import ClassVar
 
 import numpy as np
@@ -180,13 +179,8 @@ class Noise(AttackBase):
         return Plan(_keep(n), np.ones(n), self.value * rng.standard_normal(n))
 
 
-def _mode(path: str) -> type[AttackBase]:
-    """The mode class ``module:Class`` of a file of its own (one line in :data:`MODES`)."""
-    module, name = path.split(":")
-    return getattr(import_module(module), name)
-
-
-#: mode name -> class; an explicit registry, never a subclass scan (a mode in a file of its own: ``_mode``)
+#: mode name -> class; an explicit registry, never a subclass scan (a mode in a file of its own:
+#: ``"name": vids.plugin.resolve("module:Class")``)
 MODES: dict[str, type[AttackBase]] = {
     "dos": Dos,
     "bias": Bias,

@@ -32,7 +32,7 @@ Examples
 A car rolling at 0.6 m/s whose reading is zeroed for three samples, limit 0.05 m/s:
 
 >>> hit = np.zeros(8, np.bool_)
->>> drop_run(np.array([np.nan, -1.0]), np.array([0.7, 0.6, 0.0, 0.0, 0.0, 0.6, 0.5, 0.0]), np.zeros(8),
+>>> drop_run(drop_state(), np.array([0.7, 0.6, 0.0, 0.0, 0.0, 0.6, 0.5, 0.0]), np.zeros(8),
 ...          np.r_[True, np.zeros(7, np.bool_)], 0.05, 0.05, 40, hit)
 >>> hit.astype(int).tolist()
 [0, 0, 1, 1, 1, 0, 0, 1]
@@ -51,7 +51,7 @@ import math
 import numpy as np
 from numba import njit
 
-from vids.detect.seam import AlarmResult, Defaults
+from vids.detect.seam import AlarmResult, Defaults, is_number
 from vids.model.features import seconds_to_samples
 
 #: the limit is this many times the largest drop to zero of the attack-free training drives
@@ -62,6 +62,11 @@ NOISE_Z = 3.0
 MAX_HOLD_S = 2.0
 #: state: the previous reading, samples the alarm has lasted (-1: none)
 STATE_SIZE = 2
+
+
+def drop_state() -> np.ndarray:
+    """A fresh state for :func:`drop_step`."""
+    return np.array([np.nan, -1.0])
 
 
 def drop_statistics(speed: np.ndarray, accel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -80,9 +85,7 @@ def drop_statistics(speed: np.ndarray, accel: np.ndarray, dt: float) -> tuple[np
 
 @njit(cache=True)
 def drop_step(st, speed, accel, dt, limit, hold, reset):
-    """One sample; ``st`` :data:`STATE_SIZE` (mutated: an array, or a list in plain Python, as the stream
-    runs it: ``drop_step.py_func``, cheaper than a compiled call for this little arithmetic); returns the
-    alarm."""
+    """One sample; ``st`` :data:`STATE_SIZE` (mutated); returns the alarm."""
     if reset:
         st[0] = math.nan
         st[1] = -1.0
@@ -134,8 +137,7 @@ class DropTest(Defaults):
     def problem(self, params) -> str | None:
         ok = isinstance(params, dict) and set(params) == {"limit", "stops"}
         lim, n = (params.get("limit"), params.get("stops")) if ok else (None, None)
-        if (not ok or isinstance(lim, bool) or not isinstance(lim, (int, float)) or not (0 <= lim < np.inf)
-                or isinstance(n, bool) or not isinstance(n, int) or n < 0):
+        if not ok or not is_number(lim) or lim < 0 or not (is_number(n) and isinstance(n, int)) or n < 0:
             return f"the drop test takes a limit (m/s, 0 or more) and a count of stops, got {params!r}"
         return None
 
@@ -149,7 +151,7 @@ class DropTest(Defaults):
 
         dt, limit, hold = self._settings(model, params)
         hit = np.zeros(len(out), dtype=np.bool_)
-        drop_run(np.array([np.nan, -1.0]), trace["speed"].to_numpy(dtype=np.float64),
+        drop_run(drop_state(), trace["speed"].to_numpy(dtype=np.float64),
                  trace["accel"].to_numpy(dtype=np.float64), np.ascontiguousarray(out[:, O_RESET] != 0.0),
                  dt, limit, hold, hit)
         return AlarmResult(hit)
@@ -169,15 +171,11 @@ class DropStream:
     statistic = 0.0
 
     def __init__(self, dt, limit, hold):
-        self._args = (float(dt), float(limit), float(hold))
-        self._state = [math.nan, -1.0]
+        self._args = (dt, limit, hold)
+        self._state = drop_state()
 
     def reset(self) -> None:
-        self._state[:] = [math.nan, -1.0]
+        self._state[:] = drop_state()
 
     def step(self, values, out, restart, abstain, r_accel) -> bool:
-        return _drop_step(self._state, float(values[3]), float(values[5]), *self._args, bool(restart))
-
-
-#: the same step in plain Python, for the stream (one sample's arithmetic costs less than a compiled call)
-_drop_step = drop_step.py_func
+        return bool(drop_step(self._state, values[3], values[5], *self._args, restart))

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vids.detect.seam import AlarmResult
+from vids.detect.seam import AlarmResult, is_number as _is_number
 
 #: the largest |w . r| one sample may add (keeps the sums finite under absurd readings)
 CLAMP = 1e6
@@ -249,6 +249,3 @@ class PageStream:
         self.statistic = 0.0 if abstain else p  # abstains (as in batch): no statistic, no alarm
         return self.statistic > self._h
 
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))

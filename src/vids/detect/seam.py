@@ -4,6 +4,8 @@ returns, and the parts a test may leave to :class:`Defaults`.
 >>> r = AlarmResult(np.array([False, True]))
 >>> r.alarm.tolist(), dict(r.columns)
 ([False, True], {})
+>>> [is_number(v) for v in (1, 2.5, True, float("inf"), "1")]
+[True, True, False, False, False]
 """
 
 from __future__ import annotations
@@ -11,8 +13,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping, Protocol
 
+import math
+
 import numpy as np
 import pandas as pd
+
+
+def is_number(v) -> bool:
+    """Whether ``v`` is a finite int or float, not a bool: what a test's ``problem`` asks of a parameter read from
+    a model file."""
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from numba import njit
 from vids.detect.isolate import HOLD_S, STATE_SIZE as _KIN_STATE, kinematic_step
 from vids.model.features import seconds_to_samples
 from vids.pipeline.kernel import O_RESET
-from vids.detect.seam import AlarmResult, Defaults
+from vids.detect.seam import AlarmResult, Defaults, is_number
 
 #: the step test's window (s)
 WINDOW_S = 0.3
@@ -113,8 +113,7 @@ class StepTest(Defaults):
 
     def problem(self, params) -> str | None:
         h = params.get("threshold") if isinstance(params, dict) else None
-        if (set(params) != {"threshold"} or isinstance(h, bool) or not isinstance(h, (int, float))
-                or not (h > 0 and np.isfinite(h))):
+        if set(params) != {"threshold"} or not is_number(h) or h <= 0:
             return f"the step test takes one positive threshold, got {params!r}"
         return None
 

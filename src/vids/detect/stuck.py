@@ -128,6 +128,17 @@ def _geometric_limit(rate: float, q: float, allowed: float, start: int) -> int:
     return start + int(np.ceil(np.log(allowed / rate) / np.log(q)))
 
 
+def speed_bands(speed: np.ndarray) -> np.ndarray:
+    """Per sample: 0 moving (above :data:`MIN_SPEED`), 1 rolling slowly (above :data:`SLOW_SPEED`), -1 resting;
+    :func:`stuck_step`'s bands.
+
+    >>> speed_bands(np.array([0.0, 1.0, 2.0])).tolist()
+    [-1, 1, 0]
+    """
+    v = np.asarray(speed, dtype=np.float64)
+    return np.where(v > MIN_SPEED, 0, np.where(v > SLOW_SPEED, 1, -1))
+
+
 def stuck_limits(traces, dt: float, false_alarms_per_hour: float, watched=READINGS) -> tuple[np.ndarray, dict]:
     """Limits (samples, 0: no test; :data:`LIMITS_SIZE`: ``[speed, yaw_rate, accel]`` in the moving band, then in
     the slow band) from attack-free ``traces`` for the ``watched`` readings, and a record.  The slow band watches
@@ -135,29 +146,29 @@ def stuck_limits(traces, dt: float, false_alarms_per_hour: float, watched=READIN
     (:mod:`vids.detect.drop`)."""
     limits = np.zeros(LIMITS_SIZE)
     record = {}
-    bands = (("", lambda v: v > MIN_SPEED, 0), ("slow", lambda v: (v > SLOW_SPEED) & (v <= MIN_SPEED), MIN_SLOW_S))
-    for b, (label, in_band, least_s) in enumerate(bands):
+    bands = [speed_bands(tr["speed"].to_numpy(dtype=np.float64)) for tr in traces]
+    for b, label, least_s in ((0, "", 0.0), (1, " slow", MIN_SLOW_S)):
         for i, name in enumerate(READINGS):
             if name not in watched or not all(name in tr.columns for tr in traces) or (b and name == "speed"):
                 continue
-            runs, moving = [], 0
-            for tr in traces:
-                mv = in_band(tr["speed"].to_numpy(dtype=np.float64))
-                moving += int(mv.sum())
-                runs.append(repeat_runs(tr[name].to_numpy(dtype=np.float64), mv))
+            runs = [repeat_runs(tr[name].to_numpy(dtype=np.float64), band == b) for tr, band in zip(traces, bands)]
             r = np.concatenate(runs) if runs else np.zeros(0, dtype=int)
+            moving = int(sum((band == b).sum() for band in bands))
             limits[3 * b + i] = stuck_limit(r, moving, dt, false_alarms_per_hour) if moving * dt >= least_s else 0
-            record[f"{name} {label}".strip()] = {"limit": int(limits[3 * b + i]), "runs": int(len(r)),
-                                                 "longest": int(r.max()) if len(r) else 0, "moving_samples": moving}
+            record[name + label] = {"limit": int(limits[3 * b + i]), "runs": int(len(r)),
+                                    "longest": int(r.max()) if len(r) else 0, "moving_samples": moving}
     return limits, record
 
 
 @njit(cache=True)
-def stuck_step(st, limits, speed_hat, speed, yaw_rate, accel):
+def stuck_step(st, limits, speed_hat, speed, yaw_rate, accel, reset=False):
     """One sample; ``st`` ``(3, 3)`` = last value, run and the run's limit per reading (mutated); ``limits``
-    :data:`LIMITS_SIZE` (the moving band's, then the slow band's; 3: no slow band); returns the suspect bits
-    of the readings stuck at their limit (0: none)."""
-    band = 0 if speed_hat > MIN_SPEED else (1 if speed_hat > SLOW_SPEED else -1)
+    :data:`LIMITS_SIZE` (the moving band's, then the slow band's; 3: no slow band); a ``reset`` forgets the
+    runs; returns the suspect bits of the readings stuck at their limit (0: none)."""
+    if reset:
+        st[:, 0] = np.nan
+        st[:, 1] = 0.0
+    band = 0 if speed_hat > MIN_SPEED else (1 if speed_hat > SLOW_SPEED else -1)  # as speed_bands
     code = 0
     for i in range(3):
         y = speed if i == 0 else (yaw_rate if i == 1 else accel)
@@ -184,10 +195,7 @@ def stuck_step(st, limits, speed_hat, speed, yaw_rate, accel):
 def stuck_run(st, limits, speed_hat, readings, resets, out):
     """:func:`stuck_step` over rows of ``readings`` ``(n, 3)``; a reset forgets the runs."""
     for k in range(readings.shape[0]):
-        if resets[k]:
-            st[:, 0] = np.nan
-            st[:, 1] = 0.0
-        out[k] = stuck_step(st, limits, speed_hat[k], readings[k, 0], readings[k, 1], readings[k, 2])
+        out[k] = stuck_step(st, limits, speed_hat[k], readings[k, 0], readings[k, 1], readings[k, 2], resets[k])
 
 
 def stuck_state() -> np.ndarray:

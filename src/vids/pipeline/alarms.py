@@ -32,12 +32,12 @@ kernel (:mod:`vids.pipeline.kernel`): its statistic is computed in the same loop
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from importlib import import_module
 from typing import Iterator, Mapping
 
 import numpy as np
 import pandas as pd
 
+from vids.plugin import resolve
 from vids.detect.seam import AlarmResult, AlarmStream, AlarmTest, Defaults, Evidence  # noqa: F401 (the seam's types)
 
 
@@ -89,17 +89,11 @@ class CalibrationData:
                          self.detector.false_alarms_per_hour, self.detector.false_alarm_rate)
 
 
-def _test(path: str) -> AlarmTest:
-    """The test ``module:Class``, made (one line per test in :data:`ALARM_TESTS`)."""
-    module, name = path.split(":")
-    return getattr(import_module(module), name)()
-
-
 #: name -> test, in the order they run; an explicit registry, never a subclass scan
 ALARM_TESTS: dict[str, AlarmTest] = {
-    "page": _test("vids.detect.page:PageTest"),
-    "step": _test("vids.detect.step:StepTest"),
-    "drop": _test("vids.detect.drop:DropTest"),
+    "page": resolve("vids.detect.page:PageTest")(),
+    "step": resolve("vids.detect.step:StepTest")(),
+    "drop": resolve("vids.detect.drop:DropTest")(),
 }
 
 

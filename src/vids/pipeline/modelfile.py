@@ -45,6 +45,7 @@ import numpy as np
 
 from vids import __version__
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
+from vids.detect.seam import is_number as _is_number
 from vids.errors import ModelFileError, VidsError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.sigma import MerwePoints
@@ -340,10 +341,6 @@ def save_model(model: Model, path) -> None:
 
 def _fail(path, msg):
     raise ModelFileError(f"{path}: {msg}")
-
-
-def _is_number(v) -> bool:
-    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
 
 
 def _finite_vector(path, value, n, what):

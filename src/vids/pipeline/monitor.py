@@ -265,10 +265,8 @@ class Monitor:
                 code = with_lateral(code, True)
                 alarm = True
         if self._stuck_limits is not None:
-            if o[K.O_RESET] != 0.0:
-                self._stuck[:, 0] = _NAN
-                self._stuck[:, 1] = 0.0
-            stuck = stuck_step(self._stuck, self._stuck_limits, o[K.O_X], values[3], values[4], values[5])
+            stuck = stuck_step(self._stuck, self._stuck_limits, o[K.O_X], values[3], values[4], values[5],
+                               o[K.O_RESET] != 0.0)
             if stuck:
                 code = (code & _KINEMATIC) | stuck
                 alarm = True
