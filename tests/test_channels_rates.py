@@ -97,13 +97,15 @@ def test_a_torque_driven_model_runs_in_the_fleet_as_in_detect(i3_trace, tmp_path
     assert len(got) == len(i3_trace) and (got["alarm"].to_numpy() == model.detect(i3_trace)["alarm"].to_numpy()).all()
 
 
-def test_train_warns_above_the_rates_the_default_detector_was_measured_at(tmp_path, capsys):
+def test_train_says_the_detector_runs_at_its_own_rate_above_25_hz(tmp_path, capsys):
     from vids.trace import write_trace
 
     path = tmp_path / "fast.csv"
     write_trace(simulate("mixed", duration=150, seed=3, rate_hz=50.0), path)
     assert main(["train", str(path), "-o", str(tmp_path / "m.vids"), "--epochs", "3"]) == 0
     err = capsys.readouterr().err
-    assert "sampled at 50 Hz" in err and "--rate 20" in err
+    assert "sampled at 50 Hz" in err and "one sample in 3 (16.67 Hz)" in err and "warning: the detector" not in err
+    assert vids.load_model(tmp_path / "m.vids").decimation == 3
     assert main(["train", str(path), "-o", str(tmp_path / "p.vids"), "--epochs", "3", "--profile", "paper"]) == 0
     assert "sampled at" not in capsys.readouterr().err  # the paper's own method: reproduced as it is
+    assert vids.load_model(tmp_path / "p.vids").decimation == 1

@@ -270,6 +270,9 @@ def _edit(header, dotted: str, value):
     ("coverage_gaps", [["brake", 10.0, 5.0]], "coverage_gaps"),
     ("coverage_gaps", [["brake", True, None]], "coverage_gaps"),
     ("coverage_gaps", {"brake": [5.0, None]}, "coverage_gaps"),
+    ("decimation", 0, "decimation"),
+    ("decimation", 21, "decimation"),
+    ("decimation", 2.0, "decimation"),
 ])
 def test_edited_header_is_a_model_file_error(saved, tmp_path, field, value, words):
     _, header, blob, _ = saved
@@ -278,6 +281,13 @@ def test_edited_header_is_a_model_file_error(saved, tmp_path, field, value, word
     with pytest.raises(ModelFileError, match=words) as err:
         vids.load_model(path)
     assert str(path) in str(err.value)
+
+
+def test_a_file_from_before_the_detector_rate_runs_on_every_sample(saved, tmp_path):
+    _, header, blob, _ = saved
+    path = tmp_path / "old.vids"
+    write_model(path, {k: v for k, v in header.items() if k != "decimation"}, blob)
+    assert header["decimation"] == 1 and vids.load_model(path).decimation == 1
 
 
 def test_a_file_from_before_the_alarm_test_seam_keeps_its_step_test(saved, tmp_path):

@@ -67,8 +67,9 @@ def register(subparsers, name: str) -> None:
 
 #: attack-free training driving below which `vids train` warns (minutes)
 MIN_MINUTES = 30.0
-#: above this sample rate `vids train` warns: the default detector's per-sample settings were measured at
-#: 10-20 Hz and lose detections and gain false alarms at 50 Hz (docs/results.md, "Round 10")
+#: above this sample rate `vids train` warns when the detector runs at the traces' own rate (``native_max_hz``
+#: turned off): its per-sample settings were measured at 10-20 Hz and lose detections and gain false alarms
+#: at 50 Hz (docs/results.md, "Round 10")
 MAX_TESTED_RATE_HZ = 25.0
 
 
@@ -95,11 +96,15 @@ def run(args: argparse.Namespace) -> int:
               f"on new drives); give at least {MIN_MINUTES:.0f} min of varied driving", file=sys.stderr)
     for line in tr.get("coverage", {}).get("gaps", []):  # where the models extrapolate (vids.model.coverage)
         print(f"vids train: warning: {line}", file=sys.stderr)
-    if model.profile == "robust" and model.sample_rate > MAX_TESTED_RATE_HZ:
-        print(f"vids train: warning: the traces are sampled at {model.sample_rate:.4g} Hz; the default detector "
-              f"holds its targets at 10-20 Hz, and at 50 Hz it found fewer blocked-pedal attacks and raised more "
-              f"false alarms on new cars (docs/results.md, \"Round 10\"); resample the traces to 20 Hz "
-              f"(vids ingest --rate 20, vids ingest-can --rate 20) for training and detection", file=sys.stderr)
+    if model.profile == "robust" and model.sample_rate > MAX_TESTED_RATE_HZ * 1.01:
+        print(f"vids train: warning: the detector runs at the traces' {model.sample_rate:.4g} Hz; it holds its "
+              f"targets at 10-20 Hz, and at 50 Hz it found fewer blocked-pedal attacks and raised more "
+              f"false alarms on new cars (docs/results.md, \"Round 10\"); leave native_max_hz at its default "
+              f"or resample the traces to 20 Hz (vids ingest --rate 20)", file=sys.stderr)
+    if model.decimation > 1:
+        print(f"vids train: the traces are sampled at {1 / model.input_interval:.4g} Hz; the detector runs on "
+              f"one sample in {model.decimation} ({model.sample_rate:.4g} Hz), the rate its settings were "
+              "measured at (docs/design.md, \"Sample rate\")", file=sys.stderr)
     d = model.detector
     target = (f"{d.false_alarm_rate:g} per sample" if d.false_alarm_rate is not None
               else f"{d.false_alarms_per_hour:g} false alarm(s)/h")

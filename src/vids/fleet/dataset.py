@@ -50,7 +50,7 @@ def probe(model, method: str, threshold, adapt, attack: bool) -> pa.Schema:
     """The verdict columns (as an Arrow schema) that ``model`` gives a trace with or without ``attack``."""
     from vids.fleet.verdicts import prepare, run_prepared
 
-    dt = model.sample_interval
+    dt = model.input_interval
     cols = {"t": np.arange(3) * dt, "throttle": np.zeros(3), "speed": np.zeros(3), "accel": np.zeros(3)}
     cols.update({c: np.zeros(3) for c in model.channels})
     if model.response_column is not None:  # a torque-driven response model needs its column

@@ -30,17 +30,21 @@ from vids.errors import VidsError
 from vids.fleet.kernel import FleetState, offsets, run_fleet
 from vids.pipeline import kernel as K
 from vids.pipeline.model import trace_samples
+from vids.pipeline.rate import decimate, expand
 from vids.pipeline.registry import DEFAULT_METHOD
 
 
 @dataclass(frozen=True)
 class Prepared:
-    """One vehicle ready for the kernel: its model, checked trace and kernel configuration."""
+    """One vehicle ready for the kernel: its model, checked trace (the rows the detector runs on) and
+    kernel configuration; ``rows``: the input rows' ``t`` (and ``attack``) when the model runs on every
+    ``decimation``-th sample (:mod:`vids.pipeline.rate`), else None."""
 
     model: object
     trace: pd.DataFrame
     cfg: np.ndarray
     mats: np.ndarray
+    rows: pd.DataFrame | None = None
 
 
 def prepare(model, trace, source: str | None = None, method: str = DEFAULT_METHOD,
@@ -50,15 +54,20 @@ def prepare(model, trace, source: str | None = None, method: str = DEFAULT_METHO
     Raises the same :class:`~vids.errors.InputError` (unreadable file, column, rate, channels) and
     :class:`~vids.errors.SpecError` (threshold) that ``detect`` would.
     """
-    trace = model.checked_trace(trace, source)
+    full = model.checked_trace(trace, source)
     cfg, mats = model.kernel_config(method, threshold, adapt)
-    return Prepared(model, trace, cfg, mats)
+    if model.decimation <= 1:
+        return Prepared(model, full, cfg, mats)
+    return Prepared(model, decimate(full, model.decimation), cfg, mats,
+                    full[[c for c in ("t", "attack") if c in full.columns]])
 
 
-def finish(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD) -> pd.DataFrame:
+def finish(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_METHOD,
+           rows: pd.DataFrame | None = None) -> pd.DataFrame:
     """The verdict table of one vehicle's kernel outputs ``out``: :meth:`vids.Model.verdicts`, the very
-    step :meth:`vids.Model.detect` ends with."""
-    return model.verdicts(trace, out, method)
+    step :meth:`vids.Model.detect` ends with (spread over ``rows``, the input rows, when decimated)."""
+    table = model.verdicts(trace, out, method)
+    return table if rows is None else expand(table, rows, model.decimation)
 
 
 def iter_verdicts(vehicles: Sequence[Prepared], method: str = DEFAULT_METHOD, threads: int | None = None):
@@ -79,7 +88,7 @@ def iter_verdicts(vehicles: Sequence[Prepared], method: str = DEFAULT_METHOD, th
     del state, samples
     for i in range(len(vehicles)):
         v, vehicles[i] = vehicles[i], None
-        table = finish(v.model, v.trace, out[at[i]:at[i + 1]], method)
+        table = finish(v.model, v.trace, out[at[i]:at[i + 1]], method, v.rows)
         del v
         yield table
 

@@ -152,6 +152,9 @@ class Model:
     unseen_brake: bool = False
     #: the blocked-command test's threshold (inf when off; :mod:`vids.detect.blocked`, run with the response test)
     blocked_threshold: float = float("inf")
+    #: the detector runs on every ``decimation``-th sample of the traces (:mod:`vids.pipeline.rate`; 1: all);
+    #: ``sample_interval`` is the detector's, :attr:`input_interval` the traces'
+    decimation: int = 1
 
     # -- thresholds -------------------------------------------------------------------------
     def threshold(self, method: str = DEFAULT_METHOD) -> float:
@@ -180,6 +183,11 @@ class Model:
     @property
     def sample_rate(self) -> float:
         return 1.0 / self.sample_interval
+
+    @property
+    def input_interval(self) -> float:
+        """The sample interval of the traces the model takes (``sample_interval / decimation``)."""
+        return self.sample_interval / self.decimation
 
     # -- kernel configuration ---------------------------------------------------------------
     def kernel_config(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
@@ -215,10 +223,10 @@ class Model:
         if len(trace) < 2:
             return
         dt = sample_interval(trace)
-        if abs(dt / self.sample_interval - 1.0) > RATE_TOLERANCE:
+        if abs(dt / self.input_interval - 1.0) > RATE_TOLERANCE:
             raise InputError(
                 f"trace sampled every {dt:.6g} s ({1 / dt:.4g} Hz) but the model was trained at "
-                f"{self.sample_rate:.4g} Hz; resample the trace or train a model at this rate",
+                f"{1 / self.input_interval:.4g} Hz; resample the trace or train a model at this rate",
                 file=source, column="t")
 
     def prepare(self, trace: pd.DataFrame, source: str | None = None) -> pd.DataFrame:
@@ -267,9 +275,13 @@ class Model:
             profile), also ``page`` (its statistic) and ``page_alarm``, and
             ``alarm`` is the window test's alarm or ``page_alarm``.
         """
-        trace = self.checked_trace(trace)
+        from vids.pipeline.rate import decimate, expand
+
+        full = self.checked_trace(trace)
+        trace = decimate(full, self.decimation)
         cfg, mats = self.kernel_config(method, threshold, adapt)
-        return self.verdicts(trace, run_trace(self.new_state(), cfg, mats, trace), method, threshold)
+        table = self.verdicts(trace, run_trace(self.new_state(), cfg, mats, trace), method, threshold)
+        return expand(table, full, self.decimation)
 
     def checked_trace(self, trace, source: str | None = None) -> pd.DataFrame:
         """``trace`` (a DataFrame or a path) read, validated and checked against the model (:meth:`prepare`)."""
@@ -382,10 +394,16 @@ class Model:
 
     def monitor(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
                 adapt: bool | None = None):
-        """A streaming :class:`~vids.pipeline.monitor.Monitor` (same kernel as :meth:`detect`)."""
+        """A streaming :class:`~vids.pipeline.monitor.Monitor` (same kernel as :meth:`detect`; on every
+        ``decimation``-th sample, :class:`vids.pipeline.rate.Decimated`)."""
         from vids.pipeline.monitor import Monitor
 
-        return Monitor(self, method, threshold, adapt)
+        monitor = Monitor(self, method, threshold, adapt)
+        if self.decimation > 1:
+            from vids.pipeline.rate import Decimated
+
+            return Decimated(monitor, self.decimation)
+        return monitor
 
     def save(self, path) -> None:
         """Write the model file atomically (:mod:`vids.pipeline.modelfile`)."""

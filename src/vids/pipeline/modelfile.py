@@ -124,6 +124,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "sample_interval": model.sample_interval,
         "sample_rate_hz": model.sample_rate,
         "lead_steps": model.lead,
+        "decimation": int(model.decimation),
         "training_columns": list(TRAINING_COLUMNS),
         "channels": list(model.channels),
         "features": list(FEATURES),
@@ -370,6 +371,16 @@ def _integer(path, header, key):
     return v
 
 
+def _decimation(path, header) -> int:
+    """The ``decimation`` field (files from before it: 1): an integer 1-20 (vids.pipeline.rate)."""
+    if "decimation" not in header:
+        return 1
+    m = _integer(path, header, "decimation")
+    if not 1 <= m <= 20:
+        _fail(path, f"header field 'decimation' must be an integer from 1 to 20, got {m!r}")
+    return m
+
+
 def _same(path, header, key, expected, what):
     if header[key] != expected:
         _fail(path, f"{what} {header[key]!r} differ from this vids's {expected!r} ({key})")
@@ -585,4 +596,5 @@ def _build(src, header, arrays) -> Model:
                  automatic_torque=_positive_or_off(src, header, "automatic_torque"),
                  stop_speed=_off_zero(_positive_or_off(src, header, "stop_speed")),
                  unseen_brake=_flag(src, header, "unseen_brake"),
-                 blocked_threshold=_positive_or_off(src, header, "blocked_threshold"))
+                 blocked_threshold=_positive_or_off(src, header, "blocked_threshold"),
+                 decimation=_decimation(src, header))

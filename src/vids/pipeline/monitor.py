@@ -85,6 +85,18 @@ class Verdict(NamedTuple):
     suspect: str = ""
 
 
+def sample_time(sample: Mapping) -> float:
+    """The sample's ``t`` as a float; an :class:`InputError` when it is absent, not a number or not finite."""
+    t = sample.get("t")
+    try:
+        t = float(t)
+    except (TypeError, ValueError):
+        raise InputError(f"sample time {t!r} is not a number", column="t") from None
+    if not math.isfinite(t):
+        raise InputError(f"sample time {t!r} is not finite", column="t")
+    return t
+
+
 def _value(sample: Mapping, name: str) -> float:
     v = sample.get(name)
     if v is None:
@@ -193,13 +205,7 @@ class Monitor:
         Absent or non-finite readings are missing (predict-only for them).
         """
         g = sample.get
-        t = g("t")
-        try:
-            t = float(t)
-        except (TypeError, ValueError):
-            raise InputError(f"sample time {t!r} is not a number", column="t") from None
-        if not math.isfinite(t):
-            raise InputError(f"sample time {t!r} is not finite", column="t")
+        t = sample_time(sample)
         try:
             fb, fs, fy = self._fill
             values = (float(g("throttle", _NAN)), float(g("brake", fb)), float(g("steer", fs)),

@@ -59,6 +59,8 @@ A profile is a named set of training keywords; keywords given to
   * the stuck-reading test (:mod:`vids.detect.stuck`): a reading that repeats one value exactly
     for longer than attack-free driving ever did, while the car moves;
   * thresholds cross-fitted on held-out folds (:mod:`vids.pipeline.crosscal`);
+  * traces sampled faster than 25 Hz run on every ``m``-th sample, so that the detector never runs above
+    20 Hz, where its per-sample settings were measured (:mod:`vids.pipeline.rate`);
   * the lateral response test (the same model and test on the yaw rate from the steering, when the
     logs have both): headroom 6 over its calibration, and its sums restart once an alarm has ended;
     on the sedan and the van it found a 0.05 rad/s yaw-rate bias in 8 and 6 of 8 windows and a 0.06
@@ -112,6 +114,7 @@ PROFILES: dict[str, Profile] = {
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
                           "kinematic": True, "lateral": True, "stuck": True, "step": True, "drop": True, "automatic": True, "blocked": True,
                           "standstill": True, "unseen_brake": True, "coverage_abstain": True,
+                          "native_max_hz": 25.0,
                       }),
 }
 

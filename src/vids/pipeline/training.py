@@ -53,6 +53,7 @@ from vids.pipeline import kernel as K
 from vids.pipeline.alarms import ALARM_TESTS
 from vids.pipeline.model import MAX_GAP_S, DetectorConfig, MethodFit, Model, run_trace, settings_problem
 from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
+from vids.pipeline.rate import decimate, decimation
 from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
 from vids.pipeline.response import (TORQUE_COMMAND, ResponseConfig, calibrate_blocked, calibrate_response,
@@ -89,7 +90,7 @@ _KEYS = {
     "kinematic": ("kinematic", None), "kinematic_headroom": ("kinematic", None), "lateral": ("kinematic", None),
     "stuck": ("kinematic", None), "automatic": ("kinematic", None),
     "standstill": ("kinematic", None), "response_gear": ("kinematic", None),
-    "unseen_brake": ("kinematic", None),
+    "unseen_brake": ("kinematic", None), "native_max_hz": ("kinematic", None),
     "blocked": ("kinematic", None), "coverage_abstain": ("kinematic", None),
     **{name: ("kinematic", None) for name in ALARM_TESTS},  # each alarm test's switch (vids.pipeline.alarms)
     **{key: ("kinematic", None) for test in ALARM_TESTS.values() for key in test.options},  # and its options
@@ -195,6 +196,15 @@ def _load(traces, progress: bool = False) -> list[tuple[str, pd.DataFrame]]:
     return out
 
 
+def _native_max_hz(value) -> float | None:
+    """The ``native_max_hz`` option: None (every rate runs natively) or a rate in Hz."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+        raise SpecError(f"training option native_max_hz must be a positive number of Hz or None, got {value!r}")
+    return float(value)
+
+
 def _common_interval(loaded) -> float:
     from vids.trace import sample_interval
 
@@ -268,6 +278,12 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     say = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else (lambda msg: None)
     loaded = _load(traces, progress)
     dt = _common_interval(loaded)
+    lead_steps(dt, source=loaded[0][0])  # the traces' own rate must be one vids supports
+    m = decimation(dt, _native_max_hz(settings.get("native_max_hz")))
+    if m > 1:  # the detector runs on every m-th sample (vids.pipeline.rate), in training as in detection
+        loaded = [(name, decimate(tr, m)) for name, tr in loaded]
+        say(f"traces at {1 / dt:.4g} Hz: the detector runs on one sample in {m} ({1 / (m * dt):.4g} Hz)")
+        dt = float(np.round(m * dt, 9))
     lead = lead_steps(dt, source=loaded[0][0])
     channels = _channels(loaded)
     loaded = [(name, complete_channels(tr)) for name, tr in loaded]
@@ -324,7 +340,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     q_kf = process_covariance(_physics_errors(tr1, cm1[:, 0], cm1[:, 1], phys, dt), R, dt, 1.0)
     methods = {"ukf-mlp": MethodFit(q_ukf, R, R.copy(), np.inf), "kf-physics": MethodFit(q_kf, R, R.copy(), np.inf)}
     model = Model(dt, lead, fit.theta, fit.hidden, nz, yaw, phys, methods, det_cfg, adapt_cfg, points, max_gap,
-                  gating=groups["gating"], profile=str(profile), channels=channels)
+                  gating=groups["gating"], profile=str(profile), channels=channels, decimation=m)
 
     thresholds, calibration, kernel_runs = {}, {}, {}
     for method in METHODS:
