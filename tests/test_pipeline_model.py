@@ -51,7 +51,7 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
     robust_ukf = profile == "robust" and method == "ukf-mlp"
     response = (["r_response", "response", "response_alarm", "blocked", "blocked_alarm", "r_lateral", "lateral",
                  "lateral_alarm"] if robust_ukf else [])
-    page = [*page, *(["step_alarm", "drop_alarm"] if robust_ukf else [])]
+    page = [*page, *(["step_alarm", "drop_alarm", "still_alarm"] if robust_ukf else [])]
     kinematic = ["kinematic_alarm", "stuck_alarm"] if robust_ukf else []
     assert list(batch.columns) == ["t", "alarm", "s1", "s2", "r_speed", "r_yaw_rate", "r_accel", "nis", "gated",
                                    "missing", "reset", "bridged", "suspect", *page, "attack",

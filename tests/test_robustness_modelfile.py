@@ -265,6 +265,8 @@ def _edit(header, dotted: str, value):
                               "thresholds": {"ukf-mlp": 1.0, "kf-physics": 1.0}}}, "page drift must be positive"),
     ("alarm_tests", {"drop": {"limit": -1.0, "stops": 2}}, "drop test takes a limit"),
     ("alarm_tests", {"drop": {"limit": 0.3, "stops": 2.5}}, "drop test takes a limit"),
+    ("alarm_tests", {"still": {"limit": -1.0, "seconds": 40.0}}, "still test takes a limit"),
+    ("alarm_tests", {"still": {"limit": 0.5}}, "still test takes a limit"),
     ("stuck_limits", [5, 5, 5, 0], "stuck_limits must be a list of 3 or 6"),
     ("coverage_gaps", [["clutch", 0.0, 5.0]], "coverage_gaps"),
     ("coverage_gaps", [["brake", 10.0, 5.0]], "coverage_gaps"),

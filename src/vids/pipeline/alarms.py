@@ -24,7 +24,7 @@ suspect codes) is wired in :mod:`vids.pipeline.verdicts` by hand.  The window CU
 kernel (:mod:`vids.pipeline.kernel`): its statistic is computed in the same loop as the filter step.
 
 >>> list(ALARM_TESTS)
-['page', 'step', 'drop']
+['page', 'step', 'drop', 'still']
 >>> ALARM_TESTS["step"].methods
 ('ukf-mlp',)
 """
@@ -94,6 +94,7 @@ ALARM_TESTS: dict[str, AlarmTest] = {
     "page": resolve("vids.detect.page:PageTest")(),
     "step": resolve("vids.detect.step:StepTest")(),
     "drop": resolve("vids.detect.drop:DropTest")(),
+    "still": resolve("vids.detect.still:StillTest")(),
 }
 
 

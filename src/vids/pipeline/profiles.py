@@ -47,6 +47,8 @@ A profile is a named set of training keywords; keywords given to
   * the step test (:mod:`vids.detect.step`): the kinematic check over 0.3 s, for a reading that jumps;
   * the drop test (:mod:`vids.detect.drop`): a speed reading that falls to zero from a speed no attack-free
     stop left from (below walking pace, where the other reading tests stand aside);
+  * the still test (:mod:`vids.detect.still`): an accelerometer that changes while the car stands still with the
+    accelerator released (where every other test stands aside);
   * automatic drive (:mod:`vids.detect.automatic`): with a motor-torque channel, a released pedal
     with driving torque (cruise control) pauses the pedal-based tests until the accelerator is pressed;
   * coming to a stop (:mod:`vids.detect.standstill`): with neither pedal pressed below 1 m/s, or
@@ -112,7 +114,7 @@ PROFILES: dict[str, Profile] = {
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                           "page": True, "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
-                          "kinematic": True, "lateral": True, "stuck": True, "step": True, "drop": True, "automatic": True, "blocked": True,
+                          "kinematic": True, "lateral": True, "stuck": True, "step": True, "drop": True, "still": True, "automatic": True, "blocked": True,
                           "standstill": True, "unseen_brake": True, "coverage_abstain": True,
                           "native_max_hz": 25.0,
                       }),

@@ -1,0 +1,114 @@
+"""The still test (vids.detect.still): an accelerometer that changes while the car stands still."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from _plant import simulated_robust_model
+from vids.detect.still import MIN_STILL_S, StillTest, still_run, still_sizes, still_state, still_statistics
+from vids.simulate import simulate
+
+DT = 0.05
+
+
+def _run(speed, throttle, accel, limit):
+    hit = np.zeros(len(speed), np.bool_)
+    still_run(still_state(), speed, throttle, accel, np.r_[True, np.zeros(len(speed) - 1, np.bool_)],
+              still_sizes(DT), limit, hit)
+    return hit
+
+
+@given(st.floats(-2.0, 2.0), st.floats(0.05, 1.0), st.integers(0, 60), st.integers(40, 120))
+@settings(max_examples=60, deadline=None)
+def test_a_step_beyond_the_limit_alarms_once_it_has_persisted_until_the_car_moves(slope, limit, onset, n):
+    settle, level, window = still_sizes(DT).astype(int)
+    first = settle + level + window - 1  # the first sample with a statistic
+    onset = first + onset
+    accel = np.full(n, slope)
+    accel[onset:] += 1.5 * limit + max(0.0, -slope)  # beyond what rolling off the slope explains
+    speed = np.zeros(n)
+    speed[n - 5:] = 0.5  # moving off
+    hit = _run(speed, np.zeros(n), accel, limit)
+    d = np.empty(n)
+    still_statistics(still_state(), speed, np.zeros(n), accel, np.r_[True, np.zeros(n - 1, np.bool_)],
+                     still_sizes(DT), d)
+    assert hit.tolist() == (np.nan_to_num(d) > limit).tolist()  # the alarm is the statistic over its limit
+    assert not hit[:max(onset, first)].any() and not hit[n - 5:].any()
+    assert not hit[:onset + window - 1].any()  # it must persist
+    assert hit[onset + window - 1:n - 5].all()
+
+
+def test_rolling_off_the_slope_is_explained_a_pressed_accelerator_or_a_moving_car_starts_afresh():
+    n = 120
+    accel = np.full(n, -0.4)
+    accel[50:] = -0.1  # the brake released on a slope: the rolling car reads less of it
+    assert not _run(np.zeros(n), np.zeros(n), accel, 0.05).any()
+    accel[50:] = 0.3  # beyond zero: a force the log does not show
+    assert _run(np.zeros(n), np.zeros(n), accel, 0.2)[60:].all()
+    accel = np.zeros(n)
+    accel[60:] = 1.0  # the car moving off: the accelerometer reads it before the wheel-speed sensor
+    throttle = np.zeros(n)
+    throttle[58:] = 0.3
+    assert not _run(np.zeros(n), throttle, accel, 0.2).any()
+    throttle[:] = 0.0
+    assert _run(np.zeros(n), throttle, accel, 0.2)[60:].any()  # the same change with the pedal released
+    speed = np.zeros(n)
+    speed[59] = 0.1  # a moving sample restarts the settling: no level yet when the reading changes
+    assert not _run(speed, throttle, accel, 0.2)[60:60 + int(still_sizes(DT)[0])].any()
+
+
+@pytest.fixture(scope="module")
+def model():
+    """The simulated robust model with the still test at a limit of 0.4 m/s^2 (its own 150 s drives stand
+    still for under :data:`MIN_STILL_S`, so it calibrates the test off)."""
+    m = simulated_robust_model()
+    assert m.alarm_tests["still"]["limit"] == 0.0 and m.alarm_tests["still"]["seconds"] < MIN_STILL_S
+    return replace(m, alarm_tests={**m.alarm_tests, "still": {"limit": 0.4, "seconds": 60.0}})
+
+
+def _stop_with_a_bias():
+    tr = simulate("urban", duration=150, seed=72)
+    still = (tr["speed"].to_numpy() == 0.0) & (tr["throttle"].to_numpy() <= 0.02)
+    runs = np.flatnonzero(np.diff(np.r_[0, still.astype(int), 0]))
+    starts, ends = runs[::2], runs[1::2]
+    k = int(np.argmax(ends - starts))
+    a, b = int(starts[k]), int(ends[k])
+    assert b - a > 80, "the drive should hold a stop of over 4 s"
+    biased = tr.copy()
+    biased.loc[a + 50:b - 1, "accel"] += 0.8
+    return tr, biased, a + 50, b
+
+
+def test_a_bias_injected_at_a_stop_is_caught_and_the_drive_itself_is_not(model):
+    tr, biased, onset, end = _stop_with_a_bias()
+    assert model.detect(tr)["still_alarm"].sum() == 0
+    v = model.detect(biased)
+    hit = v["still_alarm"].to_numpy() != 0
+    assert hit[onset:end].mean() > 0.8 and not hit[:onset].any()
+    assert (v["alarm"].to_numpy()[hit] != 0).all()
+
+
+def test_streaming_equals_batch(model):
+    _, biased, _, _ = _stop_with_a_bias()
+    batch = model.detect(biased)
+    mon = model.monitor()
+    cols = ["t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel"]
+    stream = [mon.step(r) for r in biased[cols].to_dict("records")]
+    assert [int(s.alarm) for s in stream] == batch["alarm"].tolist()
+
+
+def test_calibration_and_the_model_file(model, tmp_path):
+    rec = simulated_robust_model().training["calibration"]["ukf-mlp/still"]
+    assert rec["limit"] == 0.0 and rec["seconds"] < MIN_STILL_S and rec["largest"] > 0.0
+    test = StillTest()
+    assert test.problem({"limit": 0.4, "seconds": 60.0}) is None
+    assert test.problem({"limit": -0.1, "seconds": 60.0}) is not None
+    assert test.problem({"limit": 0.4}) is not None
+    assert "off" in test.summary(simulated_robust_model().alarm_tests["still"])
+    import vids
+
+    model.save(tmp_path / "m.vids")
+    assert vids.load_model(tmp_path / "m.vids").alarm_tests["still"] == {"limit": 0.4, "seconds": 60.0}
