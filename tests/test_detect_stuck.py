@@ -119,7 +119,7 @@ def test_automatic_drive_pauses_the_pedal_based_tests_in_batch_and_stream():
 def test_blocked_command_test_sees_a_blocked_pedal_and_nothing_where_the_commands_rest():
     import numpy as np
 
-    from vids.detect.blocked import STATE_SIZE, blocked_config, blocked_update
+    from vids.detect.blocked import BANK, blocked_config, blocked_state, blocked_update
 
     model = trained_model(profile="robust")
     assert np.isfinite(model.blocked_threshold)
@@ -130,24 +130,82 @@ def test_blocked_command_test_sees_a_blocked_pedal_and_nothing_where_the_command
     assert v.loc[v["t"] < 10.0, "blocked_alarm"].sum() == 0
     assert (v.loc[v["blocked_alarm"] == 1, "suspect"] == "throttle+brake").mean() > 0.9
     # where both hypotheses predict the same (commands at rest) the sums only decay
-    st = np.zeros(STATE_SIZE)
+    st = blocked_state()
     cfg = blocked_config(threshold=5.0)
-    g = [blocked_update(st, cfg, np.zeros(3), 10.0)[0] for _ in range(50)]
+    g = [blocked_update(st, cfg, np.zeros(len(BANK)), 10.0)[0] for _ in range(50)]
     assert max(g) == 0.0
     # below the smallest speed no evidence counts
-    assert blocked_update(st, cfg, np.full(3, 100.0), 1.0) == (0.0, False)
+    assert blocked_update(st, cfg, np.full(len(BANK), 100.0), 1.0) == (0.0, False, 0.0, False)
 
 
 @settings(max_examples=50, deadline=None)
 @given(st.lists(st.floats(-50.0, 1e6), min_size=1, max_size=40))
 def test_no_sample_adds_more_than_the_bounded_likelihood_ratio(ratios):
-    from vids.detect.blocked import DRIFT, MAX_LLR, STATE_SIZE, blocked_config, blocked_update
+    from vids.detect.blocked import BANK, DRIFT, MAX_LLR, blocked_config, blocked_state, blocked_update
 
-    state = np.zeros(STATE_SIZE)
-    state[3] = 1e9
+    state = blocked_state()
     cfg = blocked_config(threshold=np.inf)  # the statistic alone: no alarm, no restart
-    before = 0.0
+    before = (0.0, 0.0)
     for r in ratios:
-        g, _ = blocked_update(state, cfg, np.full(3, r), 10.0)
-        assert g - before <= MAX_LLR - DRIFT + 1e-9
-        before = g
+        g, _, g_weak, _ = blocked_update(state, cfg, np.full(len(BANK), r), 10.0)
+        assert g - before[0] <= MAX_LLR - DRIFT + 1e-9 and g_weak - before[1] <= MAX_LLR - DRIFT + 1e-9
+        before = (g, g_weak)
+
+
+def test_the_weak_group_sees_a_scaled_throttle_and_leaves_the_blocked_group_as_it_was():
+    """The bank's weak group (vids.detect.blocked.BANK: half the throttle, half the brake) explains a throttle that
+    delivers a fraction of its command, with a sum and threshold of its own; the blocked group is unchanged."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from _plant import simulated_robust_model
+    from vids.detect.blocked import BANK, LEGACY_BANK
+    from vids.simulate import simulate
+
+    model = simulated_robust_model()
+    assert model.blocked_bank == BANK and np.isfinite(model.blocked_threshold)
+    tr = simulate("urban", duration=60, seed=5, attack="scale-actuator:throttle@20s,end=40s,value=0.4")
+    on = tr["attack"].to_numpy() == 1
+    assert np.isfinite(model.weak_threshold)
+    v = model.detect(tr)
+    old = replace(model, blocked_bank=LEGACY_BANK, weak_threshold=np.inf).detect(tr)
+    assert "weak" not in old.columns and np.array_equal(old["blocked"], v["blocked"])
+    assert v.loc[on, "weak_alarm"].sum() > 0 and v.loc[v["t"] < 20.0, "weak_alarm"].sum() == 0
+    clean = model.detect(simulate("urban", duration=60, seed=5))
+    assert clean["weak_alarm"].sum() == 0 and clean["blocked_alarm"].sum() == 0
+    assert v.loc[on, "weak"].max() > 2.0 * clean["weak"].max()
+
+
+def test_a_model_file_keeps_its_bank_and_older_files_the_three_blocked_hypotheses(tmp_path):
+    import json
+    import zipfile
+    from dataclasses import replace
+
+    import numpy as np
+    import pytest
+
+    import vids
+    from _plant import simulated_robust_model
+    from vids.detect.blocked import LEGACY_BANK, bank_problem
+
+    model = simulated_robust_model()
+    model.save(tmp_path / "m.vids")
+    assert vids.load_model(tmp_path / "m.vids").blocked_bank == model.blocked_bank
+    replace(model, blocked_bank=LEGACY_BANK, weak_threshold=np.inf).save(tmp_path / "old.vids")
+    with zipfile.ZipFile(tmp_path / "old.vids") as zf:
+        header, blob = json.loads(zf.read("header.json")), zf.read("arrays.npz")
+    for bank, ok in ((None, True), ([[0.0, 1.0, 0], [2.0, 1.0, 0]], False), ([[1.0, 1.0, 1]], False), ([], False),
+                     ([[True, 0.0, 0]], False), ([[0.5, 1.0, 2]], False), ([[0.5, 1.0]], False), ("x", False)):
+        h = {k: v for k, v in header.items() if k not in ("blocked_bank", "weak_threshold")}
+        if bank is not None:
+            h["blocked_bank"] = bank
+        with zipfile.ZipFile(tmp_path / "e.vids", "w") as zf:
+            zf.writestr("header.json", json.dumps(h))
+            zf.writestr("arrays.npz", blob)
+        if ok:
+            assert vids.load_model(tmp_path / "e.vids").blocked_bank == LEGACY_BANK
+        else:
+            with pytest.raises(vids.ModelFileError, match="blocked_bank"):
+                vids.load_model(tmp_path / "e.vids")
+    assert bank_problem([[0.5, 1.0, 1]]) is None and bank_problem([[0.5, 1.0, 1]] * 7) is not None

@@ -51,7 +51,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vids.detect.blocked import B_ON, B_VMIN, blocked_reset, blocked_update
+from vids.detect.blocked import B_BANK, B_N, B_ON, B_VMIN, MAX_HYPOTHESES, blocked_reset, blocked_update
 from vids.model.features import seconds_to_samples
 from vids.model.response import features_step, predict_step
 
@@ -142,23 +142,24 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
 
 
 def scratch_size(n_in: int) -> int:
-    """Scratch a runner needs: the z-scored features, the features of a hypothesis, the three ratios."""
-    return 2 * n_in + 3
+    """Scratch a runner needs: the z-scored features, the features of a hypothesis, a ratio per hypothesis."""
+    return 2 * n_in + MAX_HYPOTHESES
 
 
 @njit(cache=True)
 def _blocked_ratios(phi, p2, zs, nb, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, accel, e0,
-                    sigma, lam):
-    """:math:`\\lambda^j` of :mod:`vids.detect.blocked`: the model with throttle, brake, both zeroed."""
+                    sigma, gcfg, lam):
+    """:math:`\\lambda^j` of :mod:`vids.detect.blocked`: the model with the throttle and brake of its history
+    scaled by each hypothesis' factors (``gcfg``'s bank)."""
     d = phi.shape[0]
-    for j in range(3):
+    for j in range(int(gcfg[B_N])):
+        ft = gcfg[B_BANK + 3 * j]
+        fb = gcfg[B_BANK + 3 * j + 1]
         for i in range(d):
             p2[i] = phi[i]
         for i in range(nb):
-            if j != 1:
-                p2[i] = 0.0
-            if j != 0:
-                p2[nb + i] = 0.0
+            p2[i] = ft * phi[i]
+            p2[nb + i] = fb * phi[nb + i]
         a_j, s_j = predict_step(p2, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs)
         ej = accel - a_j
         lam[j] = np.log(sigma / s_j) + 0.5 * (e0 / sigma) ** 2 - 0.5 * (ej / s_j) ** 2
@@ -167,8 +168,8 @@ def _blocked_ratios(phi, p2, zs, nb, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
 @njit(cache=True)
 def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
                   hidden_s, target, cfg, gcfg, gst, throttle, brake, steer, speed, accel, gear, reset, pause, out):
-    """Features, prediction and tests for one sample; ``out = [e, sigma, z, p, alarm, G, blocked alarm]``
-    (``alarm``: the Page test's; ``G`` the blocked-command statistic of :mod:`vids.detect.blocked`,
+    """Features, prediction and tests for one sample; ``out = [e, sigma, z, p, alarm, G, blocked alarm, G weak,
+    weak alarm]`` (``alarm``: the Page test's; ``G`` the blocked-command statistics of :mod:`vids.detect.blocked`,
     config ``gcfg``, state ``gst``); ``zs`` scratch of :func:`scratch_size` floats.  ``pause``: the
     commands are not in control (automatic drive, a stop): the command history moves on, the offset and a
     sum under ``h`` wait, a sum over ``h`` restarts, and nothing is reported (``e`` NaN, no statistic, no
@@ -190,28 +191,29 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
         out[0] = np.nan
         out[1] = np.nan
         out[2] = np.nan
-        for i in range(3, 7):
+        for i in range(3, 9):
             out[i] = 0.0
         return
     e = np.nan
     sigma = np.nan
     g = 0.0
     g_alarm = False
+    g_weak = 0.0
+    weak_alarm = False
     if ok and np.isfinite(accel):
         a_hat, sigma = predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs)
         e = accel - a_hat
         if gcfg[B_ON] != 0.0:
             b = 0.0 if reset else st[0]  # the offset (grade, load) as the Page test tracks it
             d = phi.shape[0]
-            lam = zs[2 * d:2 * d + 3]  # views of the scratch: nothing allocated per sample
+            lam = zs[2 * d:2 * d + MAX_HYPOTHESES]  # views of the scratch: nothing allocated per sample
             if np.isfinite(speed) and speed >= gcfg[B_VMIN]:
                 _blocked_ratios(phi, zs[d:2 * d], zs[:d], bins.shape[0], lo, hi, mu, sd, theta_m, hidden_m,
-                                theta_s, hidden_s, target, accel - b, e - b, sigma, lam)
-            else:  # no evidence there (blocked_update): the three predictions are not needed
-                lam[0] = 0.0
-                lam[1] = 0.0
-                lam[2] = 0.0
-            g, g_alarm = blocked_update(gst, gcfg, lam, speed)
+                                theta_s, hidden_s, target, accel - b, e - b, sigma, gcfg, lam)
+            else:  # no evidence there (blocked_update): the predictions are not needed
+                for j in range(MAX_HYPOTHESES):
+                    lam[j] = 0.0
+            g, g_alarm, g_weak, weak_alarm = blocked_update(gst, gcfg, lam, speed)
     p, alarm, z = page_step_z(st, cfg, e, sigma, reset, 2.0 * target[3])
     out[0] = e
     out[1] = sigma
@@ -220,6 +222,8 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
     out[4] = 1.0 if alarm else 0.0
     out[5] = g
     out[6] = 1.0 if g_alarm else 0.0
+    out[7] = g_weak
+    out[8] = 1.0 if weak_alarm else 0.0
 
 
 @njit(cache=True)

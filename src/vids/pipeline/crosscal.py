@@ -70,7 +70,7 @@ def held_out_statistics(sub, tests, dt: float):
     from vids.pipeline.response import ResponseRunner, _resets, response_samples
 
     # per method: statistic -> pieces; an alarm test's under "alarm/<name>"
-    stats = {m: {"window": [], "response": [], "lateral": [], "blocked": []} for m in METHODS}
+    stats = {m: {"window": [], "response": [], "lateral": [], "blocked": [], "weak": []} for m in METHODS}
     for _, tr in tests:
         for rows, warm in _pieces(tr, dt):
             piece = tr.iloc[rows].reset_index(drop=True)
@@ -85,12 +85,15 @@ def held_out_statistics(sub, tests, dt: float):
                 runner = sub.response_runner(method)
                 if runner is not None:
                     runner = ResponseRunner(sub.response, sub.response_config, np.inf, dt, "brake" not in sub.channels,
-                                            blocked=np.inf if np.isfinite(sub.blocked_threshold) else None)
+                                            blocked=np.inf if np.isfinite(sub.blocked_threshold) else None,
+                                            bank=sub.blocked_bank, weak=np.inf)
                     res = runner.run(response_samples(piece, command=sub.response.command),
                                      _resets(piece, dt, sub.max_gap))
                     s["response"].append(res[warm:, 3])
                     if np.isfinite(sub.blocked_threshold):
                         s["blocked"].append(res[warm:, 5])
+                    if np.isfinite(sub.weak_threshold):
+                        s["weak"].append(res[warm:, 7])
                 if sub.response_runner(method, lateral=True) is not None:
                     runner = ResponseRunner(sub.lateral, sub.response_config, np.inf, dt)
                     res = runner.run(response_samples(piece, "yaw_rate"), _resets(piece, dt, sub.max_gap))
@@ -138,11 +141,11 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
                 tests[name] = test.raised(tests[name], m, acal.threshold, raise_cap)
                 record[f"{m}/{name}/held_out"] = acal.to_dict()
     out = replace(model, methods=methods, alarm_tests=tests)
-    for name in ("response", "lateral", "blocked"):  # the response tests: one rule
+    for name in ("response", "lateral", "blocked", "weak"):  # the response tests: one rule
         held = merged["ukf-mlp"][name]
-        if (model.response if name == "blocked" else getattr(model, name)) is None or not held:
+        if (model.response if name in ("blocked", "weak") else getattr(model, name)) is None or not held:
             continue
-        if name == "blocked" and not np.isfinite(model.blocked_threshold):
+        if name in ("blocked", "weak") and not np.isfinite(getattr(model, name + "_threshold")):
             continue
         cal = calibrate(held, [np.ones_like(x) for x in held], 0.0, dt, target, rate)
         record[f"ukf-mlp/{name}/held_out"] = cal.to_dict()
@@ -150,11 +153,12 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
         # the blocked-command test's own calibration is the most optimistic of all (its model knows the
         # training drives' transitions; on the sedan: 17 own, 123 held out, 85 the largest on a new hour):
         # its held-out calibration is trusted in full
-        cap = np.inf if name == "blocked" else raise_cap
+        cap = np.inf if name in ("blocked", "weak") else raise_cap
         out = replace(out, **{name + "_threshold": float(max(own, min(cal.threshold, cap * own)))})
     say("cross-fitted thresholds: " + ", ".join(
         f"{m} t1 {f.threshold:.4g}" + (f" page {out.page_threshold(m):.4g}" if "page" in out.alarm_tests else "")
         for m, f in out.methods.items()) + (f", response {out.response_threshold:.4g}" if out.response else "")
         + (f", lateral {out.lateral_threshold:.4g}" if out.lateral else "")
-        + (f", blocked {out.blocked_threshold:.4g}" if np.isfinite(out.blocked_threshold) else ""))
+        + (f", blocked {out.blocked_threshold:.4g}" if np.isfinite(out.blocked_threshold) else "")
+        + (f", weak {out.weak_threshold:.4g}" if np.isfinite(out.weak_threshold) else ""))
     return replace(out, training={**model.training, "calibration": record, "cross_fitted": True})

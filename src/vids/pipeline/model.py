@@ -14,6 +14,7 @@ from typing import Mapping
 import numpy as np
 import pandas as pd
 
+from vids.detect.blocked import BANK as BLOCKED_BANK
 from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
 from vids.detect.cusum import GAMMA, W_R1, W_R2, WINDOW
 from vids.errors import InputError, SpecError
@@ -152,6 +153,10 @@ class Model:
     unseen_brake: bool = False
     #: the blocked-command test's threshold (inf when off; :mod:`vids.detect.blocked`, run with the response test)
     blocked_threshold: float = float("inf")
+    #: its hypotheses, (throttle factor, brake factor, group) (:data:`vids.detect.blocked.BANK`; older files: the
+    #: blocked group alone) and the threshold of its weak group (inf when off)
+    blocked_bank: tuple = BLOCKED_BANK
+    weak_threshold: float = float("inf")
     #: the detector runs on every ``decimation``-th sample of the traces (:mod:`vids.pipeline.rate`; 1: all);
     #: ``sample_interval`` is the detector's, :attr:`input_interval` the traces'
     decimation: int = 1
@@ -390,7 +395,8 @@ class Model:
                                   restart=True)
         return ResponseRunner(model, self.response_config, self.response_threshold, self.sample_interval,
                               one_sided="brake" not in self.channels,
-                              blocked=self.blocked_threshold if np.isfinite(self.blocked_threshold) else None)
+                              blocked=self.blocked_threshold if np.isfinite(self.blocked_threshold) else None,
+                              bank=self.blocked_bank, weak=self.weak_threshold)
 
     def monitor(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
                 adapt: bool | None = None):

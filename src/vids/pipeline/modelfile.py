@@ -154,6 +154,8 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "lateral": _response_header(model, lateral=True),
         "kinematic_threshold": model.kinematic_threshold,
         "blocked_threshold": model.blocked_threshold if np.isfinite(model.blocked_threshold) else None,
+        "blocked_bank": [[float(a), float(b), int(g)] for a, b, g in model.blocked_bank],
+        "weak_threshold": model.weak_threshold if np.isfinite(model.weak_threshold) else None,
         "automatic_torque": model.automatic_torque if np.isfinite(model.automatic_torque) else None,
         "stop_speed": model.stop_speed if model.stop_speed > 0 else None,
         "unseen_brake": bool(model.unseen_brake),
@@ -369,6 +371,20 @@ def _integer(path, header, key):
     if isinstance(v, bool) or not isinstance(v, int):
         _fail(path, f"header field {key!r} must be an integer, got {v!r}")
     return v
+
+
+def _blocked_bank(path, header) -> tuple:
+    """The blocked-command test's hypotheses (files from before the half-effective ones: the first three)."""
+    from vids.detect.blocked import LEGACY_BANK, bank_problem
+
+    if "blocked_bank" not in header:
+        return LEGACY_BANK
+    bank = header["blocked_bank"]
+    why = bank_problem(bank) if isinstance(bank, list) and all(isinstance(h, list) for h in bank) else (
+        f"blocked_bank must be a list of [throttle factor, brake factor, group] triples, got {bank!r}")
+    if why:
+        _fail(path, why)
+    return tuple((float(a), float(b), int(g)) for a, b, g in bank)
 
 
 def _decimation(path, header) -> int:
@@ -597,4 +613,6 @@ def _build(src, header, arrays) -> Model:
                  stop_speed=_off_zero(_positive_or_off(src, header, "stop_speed")),
                  unseen_brake=_flag(src, header, "unseen_brake"),
                  blocked_threshold=_positive_or_off(src, header, "blocked_threshold"),
+                 blocked_bank=_blocked_bank(src, header),
+                 weak_threshold=_positive_or_off(src, header, "weak_threshold"),
                  decimation=_decimation(src, header))

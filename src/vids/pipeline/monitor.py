@@ -258,7 +258,7 @@ class Monitor:
                                                                   self._stop_speed))
             res = self._response.step(a, b, values[2], o[K.O_X], values[5],
                                       _NAN if gear is None else float(gear), restart, pause)
-            alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0
+            alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0 or float(res[8]) != 0.0
             response = float(res[3])
             s_response, z_response = float(res[1]), float(res[2])
         code = suspect_from_row(self._iso_ring, self._iso_state, bool(alarm), self._out, _ROW_OFFSETS, values[3],

@@ -30,12 +30,12 @@ import pandas as pd
 
 from vids.detect.calibrate import calibrate_false_alarms_per_hour
 from vids.detect.blocked import STATE_SIZE as BLOCKED_STATE
-from vids.detect.blocked import blocked_config
+from vids.detect.blocked import BANK, blocked_config
 from vids.detect.response import (STATE_SIZE, flat_layout, response_config, response_run, response_step_flat,
                                   scratch_size)
 
 #: columns of a runner's output
-OUT_SIZE = 7
+OUT_SIZE = 9
 from vids.model.features import segments, usable_rows
 from vids.model.net import fit_net, net_predict
 from vids.model.response import MAX_GEARS, ResponseModel, bin_samples, trace_features
@@ -204,13 +204,16 @@ class ResponseRunner:
     """The response test's state for one stream (or one trace): batch :meth:`run`, streaming :meth:`step`."""
 
     def __init__(self, model: ResponseModel, config: ResponseConfig, threshold: float, dt: float,
-                 one_sided: bool = False, restart: bool = False, blocked: float | None = None):
+                 one_sided: bool = False, restart: bool = False, blocked: float | None = None, bank=BANK,
+                 weak: float = np.inf):
         """``blocked``: the blocked-command test's threshold (:mod:`vids.detect.blocked`; inf: its
-        statistic only, for calibration; None: no such test, as for the lateral one)."""
+        statistic only, for calibration; None: no such test, as for the lateral one); ``bank``: its
+        hypotheses; ``weak``: the threshold of its weak group (inf: the statistic only, or none)."""
         self.model = model
         self.cfg = response_config(config.drift, config.tau, config.gate, threshold, dt, one_sided=one_sided,
                                    restart=restart)
-        self.gcfg = blocked_config(np.inf if blocked is None else blocked, dt, enabled=blocked is not None)
+        self.gcfg = blocked_config(np.inf if blocked is None else blocked, dt, enabled=blocked is not None, bank=bank,
+                                   weak_threshold=weak)
         m = model
         self._fixed = (m.bins, m.n_gears, m.low, m.high, m.mean, m.scale, m.theta_mean, m.hidden_mean,
                        m.theta_scale, m.hidden_scale, m.target, self.cfg, self.gcfg)
@@ -234,7 +237,7 @@ class ResponseRunner:
         self.blocked_state[-1] = 1e9
 
     def run(self, samples: np.ndarray, resets: np.ndarray, pauses: np.ndarray | None = None) -> np.ndarray:
-        """``(n, 7)``: ``e, sigma, z, p, alarm, G, blocked alarm`` per row of ``(n, 6)`` samples; where
+        """``(n, 9)``: ``e, sigma, z, p, alarm, G, blocked alarm, G weak, weak alarm`` per row of ``(n, 6)`` samples; where
         ``pauses`` the test abstains (:func:`vids.detect.response.response_step`)."""
         out = np.empty((len(samples), OUT_SIZE))
         pauses = np.zeros(len(samples), dtype=np.bool_) if pauses is None else pauses
@@ -263,19 +266,19 @@ def _statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float,
             if len(rows) <= warm + 1:
                 continue
             piece = tr.iloc[rows]
-            runner = ResponseRunner(model, config, np.inf, dt, one_sided, blocked=np.inf if column == 5 else None)
+            runner = ResponseRunner(model, config, np.inf, dt, one_sided, blocked=np.inf if column in (5, 7) else None)
             res = runner.run(response_samples(piece, target, model.command), _resets(piece, dt, max_gap))
             out.append(res[warm:, column])
     return out
 
 
 def calibrate_blocked(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
-                      target: float, headroom: float, one_sided: bool = False) -> tuple[float, dict]:
-    """The blocked-command test's threshold (:mod:`vids.detect.blocked`): the false-alarms-per-hour rule on
-    the attack-free ``traces``, times ``headroom`` (the cross-fitted calibration may raise it), and never
-    below :func:`lorden_threshold`."""
-    own = calibrate_false_alarms_per_hour(_statistics(model, config, traces, dt, max_gap, one_sided, column=5),
-                                          dt, target)
+                      target: float, headroom: float, one_sided: bool = False, weak: bool = False) -> tuple[float, dict]:
+    """The blocked-command test's threshold (:mod:`vids.detect.blocked`; ``weak``: its weak group's): the
+    false-alarms-per-hour rule on the attack-free ``traces``, times ``headroom`` (the cross-fitted calibration
+    may raise it), and never below :func:`lorden_threshold`."""
+    own = calibrate_false_alarms_per_hour(
+        _statistics(model, config, traces, dt, max_gap, one_sided, column=7 if weak else 5), dt, target)
     floor = lorden_threshold(dt, target)
     h = max(headroom * own.threshold, floor)
     return float(h), {"own": own.to_dict(), "headroom": headroom, "floor": floor, "threshold": float(h)}

@@ -35,6 +35,7 @@ from dataclasses import fields, replace
 import numpy as np
 import pandas as pd
 
+from vids.detect.blocked import WEAK
 from vids.detect.calibrate import calibrate
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
@@ -64,6 +65,9 @@ MIN_TRAIN_PAIRS = 200
 LATERAL_HEADROOM = 6.0
 #: headroom of the blocked-command test over its calibration on the training drives (then cross-fitted)
 BLOCKED_HEADROOM = 1.5
+#: and of its weak group: the model's errors look like a weaker actuator more often than like a blocked one, and
+#: at 1.5 the sedan's attack-free hour of `vids reproduce` held one such run (docs/results.md, "Round 12")
+WEAK_HEADROOM = 2.0
 #: training rows must vary at least this much (std of speed m/s, of accel m/s^2): a parked car
 #: gives thresholds ~0, so every later sample would alarm
 MIN_SPEED_STD, MIN_ACCEL_STD = 0.1, 0.01
@@ -382,6 +386,12 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
             calibration["ukf-mlp/blocked"] = rec
             model = replace(model, blocked_threshold=hb)
             say(f"blocked-command test: threshold {hb:.4g}")
+            if any(h[2] == WEAK for h in model.blocked_bank):
+                hw, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
+                                            WEAK_HEADROOM, weak=True)
+                calibration["ukf-mlp/weak"] = rec
+                model = replace(model, weak_threshold=hw)
+                say(f"its weak group (half the throttle or the brake): threshold {hw:.4g}")
     if resp_cfg.enabled and settings.get("lateral") and "steer" in channels and "yaw_rate" in channels:
         lat = fit_response(clean, dt, max_gap, resp_cfg, rng, False, "yaw_rate")
         # the lateral model's tails are heavier (tyre nonlinearity in tight urban turns): more headroom

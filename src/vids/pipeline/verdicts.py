@@ -127,6 +127,11 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
         table["blocked"] = res[:, 5]
         table["blocked_alarm"] = blocked.astype(np.int8)
         hit = hit | blocked
+        if np.isfinite(model.weak_threshold):  # and its weak group: an actuator that delivers half its command
+            weak = res[:, 8] != 0.0
+            table["weak"] = res[:, 7]
+            table["weak_alarm"] = weak.astype(np.int8)
+            hit = hit | weak
     table["alarm"] = (table["alarm"].to_numpy() | hit).astype(np.int8)
     return res
 
