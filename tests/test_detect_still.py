@@ -112,3 +112,47 @@ def test_calibration_and_the_model_file(model, tmp_path):
 
     model.save(tmp_path / "m.vids")
     assert vids.load_model(tmp_path / "m.vids").alarm_tests["still"] == {"limit": 0.4, "seconds": 60.0}
+
+
+def _implied_run(speed, throttle, accel, implied_limit):
+    from vids.detect.still import implied_sizes, implied_state
+
+    hit = np.zeros(len(speed), np.bool_)
+    still_run(still_state(), speed, throttle, accel, np.r_[True, np.zeros(len(speed) - 1, np.bool_)],
+              still_sizes(DT), np.inf, hit, implied_state(), implied_sizes(DT), implied_limit)
+    return hit
+
+
+def test_a_speed_reading_frozen_at_zero_while_the_car_moves_off_contradicts_the_accelerometer():
+    n = 120
+    accel = np.full(n, -0.2)  # standing on a slight slope
+    throttle = np.zeros(n)
+    throttle[60:], accel[60:] = 0.4, 1.3  # moving off at 1.5 m/s^2 beyond the level
+    speed = np.zeros(n)
+    hit = _implied_run(speed, throttle, accel, 0.8)
+    assert not hit[:60].any() and hit[75:].all()  # 0.8 m/s implied after about 0.55 s
+    assert hit[60:75].sum() <= 5
+    speed[64:] = 0.4  # the wheel-speed sensor sees the launch after 0.2 s: within its floor
+    assert not _implied_run(speed, throttle, accel, 0.8).any()
+    throttle[:] = 0.3  # pressed before the level was taken: no implied speed for this stop
+    assert not _implied_run(np.zeros(n), throttle, accel, 0.8).any()
+
+
+def test_a_frozen_zero_speed_at_a_simulated_launch_is_caught_streaming_as_in_batch(model):
+    m = replace(model, alarm_tests={**model.alarm_tests, "still": {"limit": 0.4, "seconds": 60.0, "implied": 0.8}})
+    tr = simulate("urban", duration=150, seed=72)
+    speed = tr["speed"].to_numpy()
+    launches = np.flatnonzero((speed[:-1] == 0.0) & (speed[1:] > 0.0)) + 1
+    still_before = [k for k in launches if k > 60 and (speed[k - 60:k] == 0.0).all()]
+    assert still_before, "the drive should move off from a stop"
+    k = still_before[0]
+    frozen = tr.copy()
+    frozen.loc[k:k + 60, "speed"] = 0.0  # the reading frozen at 0 for 3 s of the launch
+    assert m.detect(tr)["still_alarm"].sum() == 0
+    batch = m.detect(frozen)
+    assert batch["still_alarm"].to_numpy()[k:k + 61].any()
+    mon = m.monitor()
+    cols = ["t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel"]
+    assert [int(s.alarm) for s in (mon.step(r) for r in frozen[cols].to_dict("records"))] == batch["alarm"].tolist()
+    assert StillTest().problem({"limit": 0.4, "seconds": 60.0}) is None  # files from before the implied speed
+    assert StillTest().problem({"limit": 0.4, "seconds": 60.0, "implied": -1.0}) is not None

@@ -29,7 +29,22 @@ a reading beyond them is a force the log does not show.  With :math:`e_k = a_k -
 
 over the attack-free training drives (:math:`H` = :data:`HEADROOM`, :math:`z` = :data:`NOISE_Z`,
 :math:`\sigma_a` the accelerometer's noise from the model's measurement noise, :math:`n_L` the samples of
-the level).  Any sample that is not still (the car moves, the accelerator is pressed,
+the level).
+
+*The implied speed.*  A zero speed reading also bounds the car's speed: below the wheel-speed sensor's floor
+(the i3's first reading after 0 was at most 0.37 m/s).  So for as long as the reading stays exactly 0 --
+accelerator pressed or not: a launch the sensor has not seen yet is within the floor -- the accelerometer
+beyond the level integrates to the speed it implies,
+
+.. math::
+    u_k = (1 - \Delta t / \tau)\, u_{k-1} + (a_k - \bar a)\, \Delta t, \qquad \text{alarm while } |u_k| > U,
+    \qquad U = H \max |u| + z\, \sigma_a \tau / \sqrt{n_L}
+
+(leaky with :math:`\tau` = :data:`IMPLIED_TAU_S`, so that the level's own error cannot build up over a long
+stop: at most :math:`\tau` times it).  It sees a speed reading frozen at 0 while the car moves off, which
+nothing else below walking pace does, and an accelerometer bias at a stop.  On the i3's twelve trips the
+largest :math:`|u|` was 0.15-0.40 m/s per trip, on the simulated cars 0.11-0.46 m/s.  A stop whose accelerator
+is pressed before the level is taken gets no implied speed.  Any sample that is not still (the car moves, the accelerator is pressed,
 the reading is missing) ends the still stretch; the next one starts afresh.  Training drives with less than
 :data:`MIN_STILL_S` of stillness give no test (``limit`` 0).  The test needs no vehicle model.  It does not
 see an attack that began before the car stopped (the level then holds it), and it names nothing that a
@@ -71,6 +86,8 @@ HEADROOM = 2.0
 NOISE_Z = 3.0
 #: training stillness below which there is no test (s)
 MIN_STILL_S = 30.0
+#: the implied speed's leak (s)
+IMPLIED_TAU_S = 2.0
 #: the longest persistence the state holds (samples)
 MAX_WINDOW = 64
 #: state: samples still (-1: not still), level sum, level count, window count, window head, then the window of
@@ -78,11 +95,59 @@ MAX_WINDOW = 64
 STATE_SIZE = 5 + MAX_WINDOW
 
 
+#: the implied speed's state: samples the reading has been 0 (-1: not), level sum, level count, no level for
+#: this stop (1), the integral
+IMPLIED_SIZE = 5
+
+
 def still_state() -> np.ndarray:
     """A fresh state for :func:`still_step`."""
     st = np.zeros(STATE_SIZE)
     st[0] = -1.0
     return st
+
+
+def implied_state() -> np.ndarray:
+    """A fresh state for :func:`implied_step`."""
+    st = np.zeros(IMPLIED_SIZE)
+    st[0] = -1.0
+    return st
+
+
+def implied_sizes(dt: float) -> np.ndarray:
+    """``[settle, level, leak, dt]`` of :func:`implied_step` at interval ``dt``."""
+    return np.array([seconds_to_samples(SETTLE_S, dt), seconds_to_samples(LEVEL_S, dt, least=1),
+                     1.0 - dt / IMPLIED_TAU_S, dt], dtype=np.float64)
+
+
+@njit(cache=True)
+def implied_step(st, speed, throttle, accel, sizes, reset):
+    """One sample of the implied speed; ``st`` :data:`IMPLIED_SIZE` (mutated); returns :math:`|u_k|` (NaN: none)."""
+    if reset or not (speed == 0.0) or not math.isfinite(accel):
+        st[0] = -1.0
+        return math.nan
+    if st[0] < 0.0:
+        for i in range(1, IMPLIED_SIZE):
+            st[i] = 0.0
+    st[0] += 1.0
+    if st[2] < sizes[1]:  # the level is not taken yet
+        if not (throttle <= PEDAL_REST):
+            st[3] = 1.0  # pressed first: no level for this stop
+        if st[3] != 0.0 or st[0] <= sizes[0]:
+            return math.nan
+        st[1] += accel
+        st[2] += 1.0
+        return math.nan
+    st[4] = sizes[2] * st[4] + (accel - st[1] / st[2]) * sizes[3]
+    return abs(st[4])
+
+
+@njit(cache=True)
+def still_alarm(st, st2, speed, throttle, accel, sizes, sizes2, limit, implied_limit, reset):
+    """One sample of both statistics; the alarm is either over its limit."""
+    d = still_step(st, speed, throttle, accel, sizes, reset)
+    u = implied_step(st2, speed, throttle, accel, sizes2, reset)
+    return d > limit or u > implied_limit
 
 
 def still_sizes(dt: float) -> np.ndarray:
@@ -124,18 +189,24 @@ def still_step(st, speed, throttle, accel, sizes, reset):
 
 
 @njit(cache=True)
-def still_run(st, speed, throttle, accel, resets, sizes, limit, out):
-    """:func:`still_step` over a trace: ``out`` (bool) where :math:`d_k > L`."""
+def still_run(st, speed, throttle, accel, resets, sizes, limit, out, st2=None, sizes2=None, implied_limit=np.inf):
+    """:func:`still_alarm` over a trace into ``out`` (bool); without ``st2`` the first statistic alone."""
     for k in range(speed.shape[0]):
-        d = still_step(st, speed[k], throttle[k], accel[k], sizes, resets[k])
-        out[k] = d > limit
+        if st2 is None:
+            out[k] = still_step(st, speed[k], throttle[k], accel[k], sizes, resets[k]) > limit
+        else:
+            out[k] = still_alarm(st, st2, speed[k], throttle[k], accel[k], sizes, sizes2, limit, implied_limit,
+                                 resets[k])
 
 
 @njit(cache=True)
-def still_statistics(st, speed, throttle, accel, resets, sizes, out):
-    """:math:`d_k` of :func:`still_step` over a trace into ``out`` (NaN where there is none)."""
+def still_statistics(st, speed, throttle, accel, resets, sizes, out, st2=None, sizes2=None, out2=None):
+    """:math:`d_k` of :func:`still_step` over a trace into ``out`` (NaN where there is none), and with ``st2``
+    :math:`|u_k|` of :func:`implied_step` into ``out2``."""
     for k in range(speed.shape[0]):
         out[k] = still_step(st, speed[k], throttle[k], accel[k], sizes, resets[k])
+        if st2 is not None:
+            out2[k] = implied_step(st2, speed[k], throttle[k], accel[k], sizes2, resets[k])
 
 
 def _arrays(trace):
@@ -144,7 +215,8 @@ def _arrays(trace):
 
 class StillTest(Defaults):
     """The still test behind the alarm-test seam (:mod:`vids.pipeline.alarms`); parameters ``limit`` (m/s^2, 0:
-    no test) and ``seconds`` (the training drives' stillness)."""
+    no test), ``seconds`` (the training drives' stillness) and ``implied`` (the implied speed's limit :math:`U`,
+    m/s, 0: none; files from before it have none)."""
 
     name = "still"
     description = "the still test: an accelerometer that changes while the car stands still, pedal released"
@@ -152,40 +224,49 @@ class StillTest(Defaults):
 
     def calibrate(self, data) -> dict:
         """:math:`L` of the module docstring from the attack-free training drives."""
-        sizes = still_sizes(data.dt)
-        ds = []
+        sizes, sizes2 = still_sizes(data.dt), implied_sizes(data.dt)
+        ds, us = [], []
         for seg, resets, _ in data.segments(0.0):
-            d = np.empty(len(seg))
-            still_statistics(still_state(), *_arrays(seg), resets, sizes, d)
+            d, u = np.empty(len(seg)), np.empty(len(seg))
+            still_statistics(still_state(), *_arrays(seg), resets, sizes, d, implied_state(), sizes2, u)
             ds.append(d[np.isfinite(d)])
+            us.append(u[np.isfinite(u)])
         d = np.concatenate(ds) if ds else np.zeros(0)
+        u = np.concatenate(us) if us else np.zeros(0)
         seconds = float(len(d) * data.dt)
         sigma = float(np.sqrt(data.model.methods["ukf-mlp"].measurement_noise[2, 2]))
         noise = NOISE_Z * sigma * math.sqrt(1.0 / sizes[2] + 1.0 / sizes[1])
         largest = float(d.max()) if len(d) else None
-        limit = HEADROOM * largest + noise if seconds >= MIN_STILL_S else 0.0
+        largest_u = float(u.max()) if len(u) else None
+        on = seconds >= MIN_STILL_S
+        limit = HEADROOM * largest + noise if on else 0.0
+        implied = HEADROOM * largest_u + NOISE_Z * sigma * IMPLIED_TAU_S / math.sqrt(sizes2[1]) if on else 0.0
         data.record["ukf-mlp/still"] = {"seconds": seconds, "largest": largest, "headroom": HEADROOM,
-                                        "noise_sigma": sigma, "noise_z": NOISE_Z, "limit": limit}
-        return {"limit": limit, "seconds": seconds}
+                                        "noise_sigma": sigma, "noise_z": NOISE_Z, "limit": limit,
+                                        "largest_implied": largest_u, "implied": implied}
+        return {"limit": limit, "seconds": seconds, "implied": implied}
 
     def problem(self, params) -> str | None:
-        ok = isinstance(params, dict) and set(params) == {"limit", "seconds"}
-        lim, s = (params.get("limit"), params.get("seconds")) if ok else (None, None)
-        if not ok or not is_number(lim) or lim < 0 or not is_number(s) or s < 0:
-            return f"the still test takes a limit (m/s^2, 0 or more) and the seconds of stillness, got {params!r}"
+        ok = isinstance(params, dict) and set(params) in ({"limit", "seconds"}, {"limit", "seconds", "implied"})
+        vals = [params.get(k, 0.0) for k in ("limit", "seconds", "implied")] if ok else []
+        if not ok or not all(is_number(v) and v >= 0 for v in vals):
+            return (f"the still test takes a limit (m/s^2, 0 or more), the seconds of stillness and an implied-speed "
+                    f"limit (m/s, 0 or more), got {params!r}")
         return None
 
     @staticmethod
     def _settings(model, params):
-        lim = float(params["limit"])
-        return still_sizes(model.sample_interval), (lim if lim > 0.0 else np.inf)
+        lim, imp = float(params["limit"]), float(params.get("implied", 0.0))
+        dt = model.sample_interval
+        return (still_sizes(dt), implied_sizes(dt), lim if lim > 0.0 else np.inf, imp if imp > 0.0 else np.inf)
 
     def run(self, model, params, trace, out, evidence) -> AlarmResult:
         from vids.pipeline.kernel import O_RESET
 
-        sizes, limit = self._settings(model, params)
+        sizes, sizes2, limit, implied = self._settings(model, params)
         hit = np.zeros(len(out), dtype=np.bool_)
-        still_run(still_state(), *_arrays(trace), np.ascontiguousarray(out[:, O_RESET] != 0.0), sizes, limit, hit)
+        still_run(still_state(), *_arrays(trace), np.ascontiguousarray(out[:, O_RESET] != 0.0), sizes, limit, hit,
+                  implied_state(), sizes2, implied)
         return AlarmResult(hit)
 
     def stream(self, model, params, method) -> "StillStream":
@@ -194,20 +275,22 @@ class StillTest(Defaults):
     def summary(self, params) -> str:
         if params["limit"] <= 0:
             return f"still test: off (the training drives stand still {params['seconds']:.0f} s, under {MIN_STILL_S:g})"
-        return f"still test: limit {params['limit']:.3g} m/s^2 ({params['seconds']:.0f} s still)"
+        return (f"still test: limit {params['limit']:.3g} m/s^2, implied speed {params.get('implied', 0.0):.3g} m/s "
+                f"({params['seconds']:.0f} s still)")
 
 
 class StillStream:
-    """The still test sample by sample (:func:`still_step`)."""
+    """The still test sample by sample (:func:`still_alarm`)."""
 
     statistic = 0.0
 
-    def __init__(self, sizes, limit):
-        self._sizes, self._limit = sizes, limit
-        self._state = still_state()
+    def __init__(self, sizes, sizes2, limit, implied):
+        self._args = (sizes, sizes2, limit, implied)
+        self._state, self._implied = still_state(), implied_state()
 
     def reset(self) -> None:
         self._state[:] = still_state()
+        self._implied[:] = implied_state()
 
     def step(self, values, out, restart, abstain, r_accel) -> bool:
-        return bool(still_step(self._state, values[3], values[0], values[5], self._sizes, restart) > self._limit)
+        return bool(still_alarm(self._state, self._implied, values[3], values[0], values[5], *self._args, restart))
