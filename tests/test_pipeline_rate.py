@@ -16,7 +16,7 @@ from vids.simulate import simulate
 @given(st.floats(5.0, 100.0))
 def test_the_detector_never_runs_above_20_hz_nor_below_10_hz_once_decimated(rate):
     m = decimation(1.0 / rate)
-    if rate <= NATIVE_MAX_HZ:
+    if rate <= NATIVE_MAX_HZ * 1.01:  # a log at 25.2 Hz is a 25 Hz log
         assert m == 1
     else:
         assert 1.0 / DESIGN_INTERVAL_S * 0.5 <= rate / m <= 1.0 / DESIGN_INTERVAL_S + 1e-9
