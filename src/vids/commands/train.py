@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     if model.decimation > 1:
         print(f"vids train: the traces are sampled at {1 / model.input_interval:.4g} Hz; the detector runs on "
               f"one sample in {model.decimation} ({model.sample_rate:.4g} Hz), the rate its settings were "
-              "measured at (docs/design.md, \"Sample rate\")", file=sys.stderr)
+              "measured at (docs/results.md, \"Round 12\")", file=sys.stderr)
     d = model.detector
     target = (f"{d.false_alarm_rate:g} per sample" if d.false_alarm_rate is not None
               else f"{d.false_alarms_per_hour:g} false alarm(s)/h")
