@@ -43,7 +43,8 @@ def test_calibrated_on_the_stops_of_the_training_drives(model):
     params = model.alarm_tests["drop"]
     rec = model.training["calibration"]["ukf-mlp/drop"]
     assert params["stops"] > 0 and rec["stops"] == params["stops"]
-    assert params["limit"] == pytest.approx(2.0 * rec["largest"] + 3.0 * rec["noise_sigma"])
+    assert params["limit"] == pytest.approx(rec["headroom"] * rec["largest"] + rec["noise_z"] * rec["noise_sigma"])
+    assert rec["headroom"] == 2.0 and rec["noise_z"] == 4.0
     assert 0.0 < params["limit"] < 1.0
     assert DropTest().problem(params) is None
     assert DropTest().problem({"limit": -1.0, "stops": 3}) is not None
