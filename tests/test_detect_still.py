@@ -89,6 +89,7 @@ def test_a_bias_injected_at_a_stop_is_caught_and_the_drive_itself_is_not(model):
     hit = v["still_alarm"].to_numpy() != 0
     assert hit[onset:end].mean() > 0.8 and not hit[:onset].any()
     assert (v["alarm"].to_numpy()[hit] != 0).all()
+    assert (v.loc[hit, "suspect"] == "accel").all()  # it names the reading it saw wrong
 
 
 def test_streaming_equals_batch(model):
@@ -151,8 +152,11 @@ def test_a_frozen_zero_speed_at_a_simulated_launch_is_caught_streaming_as_in_bat
     assert m.detect(tr)["still_alarm"].sum() == 0
     batch = m.detect(frozen)
     assert batch["still_alarm"].to_numpy()[k:k + 61].any()
+    assert set(batch.loc[batch["still_alarm"] == 1, "suspect"]) <= {"speed", "accel", "speed+accel"}
     mon = m.monitor()
     cols = ["t", "throttle", "brake", "steer", "speed", "yaw_rate", "accel"]
-    assert [int(s.alarm) for s in (mon.step(r) for r in frozen[cols].to_dict("records"))] == batch["alarm"].tolist()
+    stream = [mon.step(r) for r in frozen[cols].to_dict("records")]
+    assert [int(s.alarm) for s in stream] == batch["alarm"].tolist()
+    assert [s.suspect for s in stream] == batch["suspect"].tolist()
     assert StillTest().problem({"limit": 0.4, "seconds": 60.0}) is None  # files from before the implied speed
     assert StillTest().problem({"limit": 0.4, "seconds": 60.0, "implied": -1.0}) is not None

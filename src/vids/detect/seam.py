@@ -42,11 +42,14 @@ class Evidence:
 
 @dataclass(frozen=True)
 class AlarmResult:
-    """One test's verdict over a trace: ``alarm`` per sample, and ``columns`` (name -> per-sample values) that
-    go into the verdict table before its ``<name>_alarm`` column (its statistic, for instance)."""
+    """One test's verdict over a trace: ``alarm`` per sample, ``columns`` (name -> per-sample values) that
+    go into the verdict table before its ``<name>_alarm`` column (its statistic, for instance), and ``suspect``:
+    per sample the channels it blames where it alarms (a :mod:`vids.detect.isolate` bitmask; 0 or None: it
+    names none and the suspect rule decides)."""
 
     alarm: np.ndarray
     columns: Mapping[str, np.ndarray] = field(default_factory=dict)
+    suspect: np.ndarray | None = None
 
 
 class AlarmStream(Protocol):
@@ -54,6 +57,8 @@ class AlarmStream(Protocol):
 
     #: the statistic of the last sample (0.0 for a test that has none)
     statistic: float
+    #: the channels the last alarm blames (:class:`AlarmResult`'s ``suspect``; a stream without it names none)
+    suspect: int
 
     def step(self, values: tuple, out: list, restart: bool, abstain: bool, r_accel: float) -> bool:
         """This sample's alarm: ``values`` = throttle, brake, steer, speed, yaw_rate, accel as read (NaN:

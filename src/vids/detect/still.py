@@ -71,6 +71,7 @@ import numpy as np
 from numba import njit
 
 from vids.detect.automatic import PEDAL_REST
+from vids.detect.isolate import ACCEL, SPEED
 from vids.detect.seam import AlarmResult, Defaults, is_number
 from vids.model.features import seconds_to_samples
 
@@ -144,10 +145,17 @@ def implied_step(st, speed, throttle, accel, sizes, reset):
 
 @njit(cache=True)
 def still_alarm(st, st2, speed, throttle, accel, sizes, sizes2, limit, implied_limit, reset):
-    """One sample of both statistics; the alarm is either over its limit."""
+    """One sample of both statistics: the suspect bitmask of :mod:`vids.detect.isolate` (0: no alarm) -- the
+    accelerometer where it reads beyond the slope, the speed or the accelerometer where they disagree on the
+    implied speed (a speed reading frozen at 0 or a biased accelerometer: the test cannot tell which)."""
     d = still_step(st, speed, throttle, accel, sizes, reset)
     u = implied_step(st2, speed, throttle, accel, sizes2, reset)
-    return d > limit or u > implied_limit
+    code = 0
+    if d > limit:
+        code |= ACCEL
+    if u > implied_limit:
+        code |= ACCEL | SPEED
+    return code
 
 
 def still_sizes(dt: float) -> np.ndarray:
@@ -190,10 +198,11 @@ def still_step(st, speed, throttle, accel, sizes, reset):
 
 @njit(cache=True)
 def still_run(st, speed, throttle, accel, resets, sizes, limit, out, st2=None, sizes2=None, implied_limit=np.inf):
-    """:func:`still_alarm` over a trace into ``out`` (bool); without ``st2`` the first statistic alone."""
+    """:func:`still_alarm` over a trace into ``out`` (its suspect codes, or bools where an alarm is nonzero);
+    without ``st2`` the first statistic alone."""
     for k in range(speed.shape[0]):
         if st2 is None:
-            out[k] = still_step(st, speed[k], throttle[k], accel[k], sizes, resets[k]) > limit
+            out[k] = ACCEL if still_step(st, speed[k], throttle[k], accel[k], sizes, resets[k]) > limit else 0
         else:
             out[k] = still_alarm(st, st2, speed[k], throttle[k], accel[k], sizes, sizes2, limit, implied_limit,
                                  resets[k])
@@ -264,10 +273,10 @@ class StillTest(Defaults):
         from vids.pipeline.kernel import O_RESET
 
         sizes, sizes2, limit, implied = self._settings(model, params)
-        hit = np.zeros(len(out), dtype=np.bool_)
-        still_run(still_state(), *_arrays(trace), np.ascontiguousarray(out[:, O_RESET] != 0.0), sizes, limit, hit,
+        codes = np.zeros(len(out), dtype=np.int64)
+        still_run(still_state(), *_arrays(trace), np.ascontiguousarray(out[:, O_RESET] != 0.0), sizes, limit, codes,
                   implied_state(), sizes2, implied)
-        return AlarmResult(hit)
+        return AlarmResult(codes != 0, suspect=codes)
 
     def stream(self, model, params, method) -> "StillStream":
         return StillStream(*self._settings(model, params))
@@ -283,6 +292,7 @@ class StillStream:
     """The still test sample by sample (:func:`still_alarm`)."""
 
     statistic = 0.0
+    suspect = 0
 
     def __init__(self, sizes, sizes2, limit, implied):
         self._args = (sizes, sizes2, limit, implied)
@@ -293,4 +303,6 @@ class StillStream:
         self._implied[:] = implied_state()
 
     def step(self, values, out, restart, abstain, r_accel) -> bool:
-        return bool(still_alarm(self._state, self._implied, values[3], values[0], values[5], *self._args, restart))
+        self.suspect = int(still_alarm(self._state, self._implied, values[3], values[0], values[5], *self._args,
+                                       restart))
+        return self.suspect != 0

@@ -239,9 +239,11 @@ class Monitor:
             abstain = self._gap.step(values[0], values[1], o[K.O_X]) or abstain
         if abstain:
             alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
+        named = 0
         for stream in self._alarm_streams:  # the alarm tests (vids.pipeline.alarms), as in batch
             if stream.step(values, o, restart, abstain, r_page):
                 alarm = True
+                named |= getattr(stream, "suspect", 0)
         page = 0.0 if self._page is None else self._page.statistic
         response = 0.0
         s_response = z_response = _NAN
@@ -270,6 +272,8 @@ class Monitor:
             if float(lat[4]) != 0.0:
                 code = with_lateral(code, True)
                 alarm = True
+        if named:  # a test that says which reading it saw wrong names it (as in batch)
+            code = (code & _KINEMATIC) | named
         if self._stuck_limits is not None:
             stuck = stuck_step(self._stuck, self._stuck_limits, o[K.O_X], values[3], values[4], values[5],
                                o[K.O_RESET] != 0.0)

@@ -53,8 +53,11 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         table["alarm"] = (table["alarm"].to_numpy() & ~abstain).astype(np.int8)
     evidence = Evidence(method, r_page, restart, abstain)
     at = table.columns.get_loc("bridged") + 1
+    named = np.zeros(len(out), dtype=np.int64)  # the channels the tests that name them blame (OR of them)
     for name, test, params in active(model, method):  # the alarm tests (vids.pipeline.alarms): Page, step
         res = test.run(model, params, trace, out, evidence)
+        if res.suspect is not None:
+            named |= np.where(res.alarm, np.asarray(res.suspect, dtype=np.int64), 0)
         for col, values in {**res.columns, name + "_alarm": res.alarm.astype(np.int8)}.items():
             table.insert(at, col, values)
             at += 1
@@ -70,6 +73,7 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), s_response, z_response, method)
     if lateral is not None:
         codes = lateral_codes(codes, lateral[:, 4] != 0.0)
+    codes = np.where(named != 0, (codes & KINEMATIC) | named, codes)  # a test that says which reading it saw wrong
     if np.isfinite(model.kinematic_for(method)):
         kin = (codes & KINEMATIC) != 0
         table["kinematic_alarm"] = kin.astype(np.int8)
