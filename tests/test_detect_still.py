@@ -17,14 +17,14 @@ DT = 0.05
 def _run(speed, throttle, accel, limit):
     hit = np.zeros(len(speed), np.bool_)
     still_run(still_state(), speed, throttle, accel, np.r_[True, np.zeros(len(speed) - 1, np.bool_)],
-              still_sizes(DT), limit, hit)
+              still_sizes(DT), limit, np.inf, hit)
     return hit
 
 
 @given(st.floats(-2.0, 2.0), st.floats(0.05, 1.0), st.integers(0, 60), st.integers(40, 120))
 @settings(max_examples=60, deadline=None)
 def test_a_step_beyond_the_limit_alarms_once_it_has_persisted_until_the_car_moves(slope, limit, onset, n):
-    settle, level, window = still_sizes(DT).astype(int)
+    settle, level, window = still_sizes(DT)[:3].astype(int)
     first = settle + level + window - 1  # the first sample with a statistic
     onset = first + onset
     accel = np.full(n, slope)
@@ -34,7 +34,7 @@ def test_a_step_beyond_the_limit_alarms_once_it_has_persisted_until_the_car_move
     hit = _run(speed, np.zeros(n), accel, limit)
     d = np.empty(n)
     still_statistics(still_state(), speed, np.zeros(n), accel, np.r_[True, np.zeros(n - 1, np.bool_)],
-                     still_sizes(DT), d)
+                     still_sizes(DT), d, np.empty(n))
     assert hit.tolist() == (np.nan_to_num(d) > limit).tolist()  # the alarm is the statistic over its limit
     assert not hit[:max(onset, first)].any() and not hit[n - 5:].any()
     assert not hit[:onset + window - 1].any()  # it must persist
@@ -116,11 +116,9 @@ def test_calibration_and_the_model_file(model, tmp_path):
 
 
 def _implied_run(speed, throttle, accel, implied_limit):
-    from vids.detect.still import implied_sizes, implied_state
-
     hit = np.zeros(len(speed), np.bool_)
     still_run(still_state(), speed, throttle, accel, np.r_[True, np.zeros(len(speed) - 1, np.bool_)],
-              still_sizes(DT), np.inf, hit, implied_state(), implied_sizes(DT), implied_limit)
+              still_sizes(DT), np.inf, implied_limit, hit)
     return hit
 
 

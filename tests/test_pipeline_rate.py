@@ -96,7 +96,7 @@ def test_the_fleet_and_the_model_file_keep_the_rate(fast, tmp_path):
     pd.testing.assert_frame_equal(fleet, batch)
 
 
-def test_native_max_hz_none_keeps_the_traces_rate_and_bad_values_are_refused():
+def test_the_paper_profile_keeps_the_traces_rate_and_a_bad_native_max_hz_is_refused():
     tr = simulate("mixed", 120.0, 3, rate_hz=50.0)
     model = vids.train([tr], epochs=3, profile="paper")
     assert model.decimation == 1 and model.sample_rate == pytest.approx(50.0)

@@ -91,7 +91,7 @@ def run(args) -> int:
             raise VidsError("--speed goes with --replay LOG")
     setup = resolve_setup(args.car, args.dbc, args.mapping)
     model = load_model(args.model)
-    live = LiveDecoder(setup, rate_hz=1.0 / model.input_interval)
+    live = LiveDecoder(setup, rate_hz=model.input_rate)
     monitor = model.monitor(method=args.method, threshold=args.threshold)
     stop = threading.Event()
     player = watch = None
@@ -126,7 +126,7 @@ def run(args) -> int:
                 out.write(json.dumps(verdict_record(sample, verdict, live.t_start)) + "\n")
                 out.flush()
 
-        sys.stderr.write(f"monitoring {where} at {1.0 / model.input_interval:g} Hz ({pace}) ...\n")
+        sys.stderr.write(f"monitoring {where} at {model.input_rate:g} Hz ({pace}) ...\n")
         if player is not None:
             player.start()
         try:

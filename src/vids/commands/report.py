@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     t = trace["t"]
     meta = {
         "trace": args.trace,
-        "model": f"{args.model} (profile {model.profile}, trained at {1.0 / model.input_interval:g} Hz)",
+        "model": f"{args.model} (profile {model.profile}, trained at {model.input_rate:g} Hz)",
         "method": args.method,
         "drive": f"{len(trace)} samples, {t.iloc[-1] - t.iloc[0]:.1f} s (t {t.iloc[0]:g} to {t.iloc[-1]:g} s)",
         "thresholds": ", ".join(f"{k} {v:.4g}" for k, v in vars(th).items() if v != float("inf")),

@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
               f"false alarms on new cars (docs/results.md, \"Round 10\"); leave native_max_hz at its default "
               f"or resample the traces to 20 Hz (vids ingest --rate 20)", file=sys.stderr)
     if model.decimation > 1:
-        print(f"vids train: the traces are sampled at {1 / model.input_interval:.4g} Hz; the detector runs on "
+        print(f"vids train: the traces are sampled at {model.input_rate:.4g} Hz; the detector runs on "
               f"one sample in {model.decimation} ({model.sample_rate:.4g} Hz), the rate its settings were "
               "measured at (docs/results.md, \"Round 12\")", file=sys.stderr)
     d = model.detector

@@ -10,9 +10,8 @@ of its own: *blocked* -- throttle (0, 1), brake (1, 0), both (0, 0) -- and *weak
 half of its command -- throttle (0.5, 1), brake (1, 0.5): the loss of actuator effectiveness of the
 fault-detection literature, which a scaling attack is (Blanke et al., *Diagnosis and Fault-Tolerant
 Control*, 2016, ch. 2).  The groups are calibrated apart because a model's errors in transients often look
-like a weaker actuator: in one group, the weak hypotheses raised the calibrated threshold of the blocked ones
-by 65 % on a held-out car at 10 Hz, which lost 13 of its 141 blocked-pedal pulses (docs/results.md, "Round
-12").  With the residual :math:`e_k` (offset removed) and the model's scales,
+like a weaker actuator: in one group the weak hypotheses raise the blocked ones' threshold, and blocked pedals
+are lost (docs/results.md, "Round 12").  With the residual :math:`e_k` (offset removed) and the model's scales,
 
 .. math::
     \lambda^j_k = \log\frac{\hat\sigma^0_k}{\hat\sigma^j_k} + \frac{(e^0_k)^2}{2 (\hat\sigma^0_k)^2}

@@ -56,8 +56,8 @@ from vids.model.features import seconds_to_samples
 
 #: the limit is this many times the largest drop to zero of the attack-free training drives
 HEADROOM = 2.0
-#: and this many standard deviations of the speed reading's noise on top (3 until round 12: 0.05 m/s to spare on a
-#: held-out pickup's attack-free hour at 10 Hz; at 4, 0.12 m/s, for 2 of 4624 speed-DoS pulses on the i3)
+#: and this many standard deviations of the speed reading's noise on top (3 until round 12: docs/results.md,
+#: "The drop test's noise margin")
 NOISE_Z = 4.0
 #: the alarm lasts at most this long after the drop (s)
 MAX_HOLD_S = 2.0

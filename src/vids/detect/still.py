@@ -4,18 +4,16 @@ A car held by its brake does not accelerate: its accelerometer reads the road's 
 own noise, and that level stays put until the driver moves off.  Every other test stands aside there
 (the filter-based tests abstain at a stop, :mod:`vids.detect.standstill`; the kinematic, step and
 stuck-reading tests below walking pace, :mod:`vids.detect.isolate`), so an accelerometer bias injected
-while the car waits at a light, or a zeroed accelerometer on a slope, went unseen: on the i3's held-out
-trips 71 of the 78 missed accelerometer-bias windows were at a standstill (docs/results.md, "Round 12").
+while the car waits at a light went unseen (the measurements behind every choice here: docs/results.md,
+"Round 12", "The still test").
 
 Still means: the speed reading is exactly 0 (a wheel-speed sensor reads 0 below its floor) and the
 accelerator is released (:data:`vids.detect.automatic.PEDAL_REST`; a pressed one may be moving the car off
-before the wheel-speed sensor sees it: with it, the i3's accelerometer changed by up to 1.4 m/s^2 at a
-zero speed reading, without it by at most 0.52).  After :data:`SETTLE_S` of stillness (the body's pitch
+before the wheel-speed sensor sees it).  After :data:`SETTLE_S` of stillness (the body's pitch
 settling after the stop), the mean of the next :data:`LEVEL_S` of readings is the level :math:`\bar a`:
 the slope's share of gravity.  A released brake lets the car roll, and a rolling car's accelerometer reads
-less and less of the slope, so a reading between :math:`\bar a` and 0 is explained (on the i3, releasing the
-brake on a slope moved the reading from -0.40 to -0.14 m/s^2 for 0.6 s before the accelerator was pressed);
-a reading beyond them is a force the log does not show.  With :math:`e_k = a_k - \bar a`,
+less and less of the slope, so a reading between :math:`\bar a` and 0 is explained; a reading beyond them is
+a force the log does not show.  With :math:`e_k = a_k - \bar a`,
 
 .. math::
     x_k = \max\big(0,\; e_k - \max(0, -\bar a),\; \min(0, -\bar a) - e_k\big), \qquad
@@ -29,10 +27,10 @@ a reading beyond them is a force the log does not show.  With :math:`e_k = a_k -
 
 over the attack-free training drives (:math:`H` = :data:`HEADROOM`, :math:`z` = :data:`NOISE_Z`,
 :math:`\sigma_a` the accelerometer's noise from the model's measurement noise, :math:`n_L` the samples of
-the level).
+the level).  Any sample that is not still (the car moves, the accelerator is pressed, the reading is missing)
+ends the still stretch; the next one starts afresh.
 
-*The implied speed.*  A zero speed reading also bounds the car's speed: below the wheel-speed sensor's floor
-(the i3's first reading after 0 was at most 0.37 m/s).  So for as long as the reading stays exactly 0 --
+*The implied speed.*  A zero speed reading also bounds the car's speed: below the wheel-speed sensor's floor.  So for as long as the reading stays exactly 0 --
 accelerator pressed or not: a launch the sensor has not seen yet is within the floor -- the accelerometer
 beyond the level integrates to the speed it implies,
 
@@ -42,13 +40,12 @@ beyond the level integrates to the speed it implies,
 
 (leaky with :math:`\tau` = :data:`IMPLIED_TAU_S`, so that the level's own error cannot build up over a long
 stop: at most :math:`\tau` times it).  It sees a speed reading frozen at 0 while the car moves off, which
-nothing else below walking pace does, and an accelerometer bias at a stop.  On the i3's twelve trips the
-largest :math:`|u|` was 0.15-0.40 m/s per trip, on the simulated cars 0.11-0.46 m/s.  A stop whose accelerator
-is pressed before the level is taken gets no implied speed.  Any sample that is not still (the car moves, the accelerator is pressed,
-the reading is missing) ends the still stretch; the next one starts afresh.  Training drives with less than
-:data:`MIN_STILL_S` of stillness give no test (``limit`` 0).  The test needs no vehicle model.  It does not
-see an attack that began before the car stopped (the level then holds it), and it names nothing that a
-still car's readings could not show: a bias smaller than ``L``, a zeroed reading on a level road.
+nothing else below walking pace does, and an accelerometer bias at a stop.  A stop whose accelerator is
+pressed before the level is taken gets no implied speed.
+
+Training drives with less than :data:`MIN_STILL_S` of stillness give no test (``limit`` and ``implied`` 0).
+The test needs no vehicle model.  It cannot see an attack that began before the car stopped (the level then
+holds it), a bias smaller than ``L``, or a zeroed reading on a level road.
 
 Examples
 --------
@@ -58,7 +55,7 @@ A car standing still at 20 Hz on a 3 % slope (0.3 m/s^2), its accelerometer bias
 >>> accel = np.full(n, 0.3); accel[50:] += 0.8
 >>> hit = np.zeros(n, np.bool_)
 >>> still_run(still_state(), np.zeros(n), np.zeros(n), accel, np.r_[True, np.zeros(n - 1, np.bool_)],
-...           still_sizes(0.05), 0.4, hit)
+...           still_sizes(0.05), 0.4, np.inf, hit)
 >>> int(hit[:59].sum()), int(hit[59:].sum())
 (0, 21)
 """
@@ -81,9 +78,9 @@ SETTLE_S = 1.0
 LEVEL_S = 0.5
 #: the reading must stay beyond the explained interval this long (s)
 PERSIST_S = 0.5
-#: the limit is this many times the largest deviation of the attack-free training drives
+#: the limits are this many times the largest statistic of the attack-free training drives
 HEADROOM = 2.0
-#: and this many standard deviations of the two means' noise on top
+#: and this many standard deviations of their noise on top
 NOISE_Z = 3.0
 #: training stillness below which there is no test (s)
 MIN_STILL_S = 30.0
@@ -91,82 +88,34 @@ MIN_STILL_S = 30.0
 IMPLIED_TAU_S = 2.0
 #: the longest persistence the state holds (samples)
 MAX_WINDOW = 64
-#: state: samples still (-1: not still), level sum, level count, window count, window head, then the window of
-#: :math:`x`
-STATE_SIZE = 5 + MAX_WINDOW
-
-
-#: the implied speed's state: samples the reading has been 0 (-1: not), level sum, level count, no level for
-#: this stop (1), the integral
+#: state, first statistic: samples still (-1: not still), level sum, level count, window count, window head, then
+#: the window of :math:`x`
+STILL_SIZE = 5 + MAX_WINDOW
+#: then the implied speed: samples the reading has been 0 (-1: not), level sum, level count, no level for this
+#: stop (1), the integral
 IMPLIED_SIZE = 5
+STATE_SIZE = STILL_SIZE + IMPLIED_SIZE
 
 
 def still_state() -> np.ndarray:
-    """A fresh state for :func:`still_step`."""
+    """A fresh state for :func:`still_alarm` (both statistics)."""
     st = np.zeros(STATE_SIZE)
     st[0] = -1.0
+    st[STILL_SIZE] = -1.0
     return st
-
-
-def implied_state() -> np.ndarray:
-    """A fresh state for :func:`implied_step`."""
-    st = np.zeros(IMPLIED_SIZE)
-    st[0] = -1.0
-    return st
-
-
-def implied_sizes(dt: float) -> np.ndarray:
-    """``[settle, level, leak, dt]`` of :func:`implied_step` at interval ``dt``."""
-    return np.array([seconds_to_samples(SETTLE_S, dt), seconds_to_samples(LEVEL_S, dt, least=1),
-                     1.0 - dt / IMPLIED_TAU_S, dt], dtype=np.float64)
-
-
-@njit(cache=True)
-def implied_step(st, speed, throttle, accel, sizes, reset):
-    """One sample of the implied speed; ``st`` :data:`IMPLIED_SIZE` (mutated); returns :math:`|u_k|` (NaN: none)."""
-    if reset or not (speed == 0.0) or not math.isfinite(accel):
-        st[0] = -1.0
-        return math.nan
-    if st[0] < 0.0:
-        for i in range(1, IMPLIED_SIZE):
-            st[i] = 0.0
-    st[0] += 1.0
-    if st[2] < sizes[1]:  # the level is not taken yet
-        if not (throttle <= PEDAL_REST):
-            st[3] = 1.0  # pressed first: no level for this stop
-        if st[3] != 0.0 or st[0] <= sizes[0]:
-            return math.nan
-        st[1] += accel
-        st[2] += 1.0
-        return math.nan
-    st[4] = sizes[2] * st[4] + (accel - st[1] / st[2]) * sizes[3]
-    return abs(st[4])
-
-
-@njit(cache=True)
-def still_alarm(st, st2, speed, throttle, accel, sizes, sizes2, limit, implied_limit, reset):
-    """One sample of both statistics: the suspect bitmask of :mod:`vids.detect.isolate` (0: no alarm) -- the
-    accelerometer where it reads beyond the slope, the speed or the accelerometer where they disagree on the
-    implied speed (a speed reading frozen at 0 or a biased accelerometer: the test cannot tell which)."""
-    d = still_step(st, speed, throttle, accel, sizes, reset)
-    u = implied_step(st2, speed, throttle, accel, sizes2, reset)
-    code = 0
-    if d > limit:
-        code |= ACCEL
-    if u > implied_limit:
-        code |= ACCEL | SPEED
-    return code
 
 
 def still_sizes(dt: float) -> np.ndarray:
-    """``[settle, level, persistence]`` in samples at interval ``dt`` (the last at most :data:`MAX_WINDOW`)."""
+    """``[settle, level, persistence, leak, dt]`` at interval ``dt``: samples (the persistence at most
+    :data:`MAX_WINDOW`), then the implied speed's leak per sample and the interval."""
     return np.array([seconds_to_samples(SETTLE_S, dt), seconds_to_samples(LEVEL_S, dt, least=1),
-                     min(seconds_to_samples(PERSIST_S, dt, least=1), MAX_WINDOW)], dtype=np.float64)
+                     min(seconds_to_samples(PERSIST_S, dt, least=1), MAX_WINDOW), 1.0 - dt / IMPLIED_TAU_S, dt],
+                    dtype=np.float64)
 
 
 @njit(cache=True)
 def still_step(st, speed, throttle, accel, sizes, reset):
-    """One sample; ``st`` :data:`STATE_SIZE` (mutated); returns :math:`d_k` (NaN: no statistic)."""
+    """The first statistic; ``st`` its :data:`STILL_SIZE` part (mutated); returns :math:`d_k` (NaN: none)."""
     if reset or not (speed == 0.0) or not (throttle <= PEDAL_REST) or not math.isfinite(accel):
         st[0] = -1.0
         return math.nan
@@ -197,25 +146,55 @@ def still_step(st, speed, throttle, accel, sizes, reset):
 
 
 @njit(cache=True)
-def still_run(st, speed, throttle, accel, resets, sizes, limit, out, st2=None, sizes2=None, implied_limit=np.inf):
-    """:func:`still_alarm` over a trace into ``out`` (its suspect codes, or bools where an alarm is nonzero);
-    without ``st2`` the first statistic alone."""
-    for k in range(speed.shape[0]):
-        if st2 is None:
-            out[k] = ACCEL if still_step(st, speed[k], throttle[k], accel[k], sizes, resets[k]) > limit else 0
-        else:
-            out[k] = still_alarm(st, st2, speed[k], throttle[k], accel[k], sizes, sizes2, limit, implied_limit,
-                                 resets[k])
+def implied_step(st, speed, throttle, accel, sizes, reset):
+    """The implied speed; ``st`` its :data:`IMPLIED_SIZE` part (mutated); returns :math:`|u_k|` (NaN: none)."""
+    if reset or not (speed == 0.0) or not math.isfinite(accel):
+        st[0] = -1.0
+        return math.nan
+    if st[0] < 0.0:
+        for i in range(1, IMPLIED_SIZE):
+            st[i] = 0.0
+    st[0] += 1.0
+    if st[2] < sizes[1]:  # the level is not taken yet
+        if not (throttle <= PEDAL_REST):
+            st[3] = 1.0  # pressed first: no level for this stop
+        if st[3] != 0.0 or st[0] <= sizes[0]:
+            return math.nan
+        st[1] += accel
+        st[2] += 1.0
+        return math.nan
+    st[4] = sizes[3] * st[4] + (accel - st[1] / st[2]) * sizes[4]
+    return abs(st[4])
 
 
 @njit(cache=True)
-def still_statistics(st, speed, throttle, accel, resets, sizes, out, st2=None, sizes2=None, out2=None):
-    """:math:`d_k` of :func:`still_step` over a trace into ``out`` (NaN where there is none), and with ``st2``
-    :math:`|u_k|` of :func:`implied_step` into ``out2``."""
+def still_alarm(st, speed, throttle, accel, sizes, limit, implied_limit, reset):
+    """One sample of both statistics: the suspect bitmask of :mod:`vids.detect.isolate` (0: no alarm) -- the
+    accelerometer where it reads beyond the slope, the speed or the accelerometer where they disagree on the
+    implied speed (a speed reading frozen at 0 or a biased accelerometer: the test cannot tell which)."""
+    d = still_step(st[:STILL_SIZE], speed, throttle, accel, sizes, reset)
+    u = implied_step(st[STILL_SIZE:], speed, throttle, accel, sizes, reset)
+    code = 0
+    if d > limit:
+        code |= ACCEL
+    if u > implied_limit:
+        code |= ACCEL | SPEED
+    return code
+
+
+@njit(cache=True)
+def still_run(st, speed, throttle, accel, resets, sizes, limit, implied_limit, out):
+    """:func:`still_alarm` over a trace into ``out`` (its suspect codes; bools: where it alarms)."""
     for k in range(speed.shape[0]):
-        out[k] = still_step(st, speed[k], throttle[k], accel[k], sizes, resets[k])
-        if st2 is not None:
-            out2[k] = implied_step(st2, speed[k], throttle[k], accel[k], sizes2, resets[k])
+        out[k] = still_alarm(st, speed[k], throttle[k], accel[k], sizes, limit, implied_limit, resets[k])
+
+
+@njit(cache=True)
+def still_statistics(st, speed, throttle, accel, resets, sizes, d, u):
+    """:math:`d_k` and :math:`|u_k|` over a trace into ``d`` and ``u`` (NaN where there is none)."""
+    for k in range(speed.shape[0]):
+        d[k] = still_step(st[:STILL_SIZE], speed[k], throttle[k], accel[k], sizes, resets[k])
+        u[k] = implied_step(st[STILL_SIZE:], speed[k], throttle[k], accel[k], sizes, resets[k])
 
 
 def _arrays(trace):
@@ -233,11 +212,11 @@ class StillTest(Defaults):
 
     def calibrate(self, data) -> dict:
         """:math:`L` of the module docstring from the attack-free training drives."""
-        sizes, sizes2 = still_sizes(data.dt), implied_sizes(data.dt)
+        sizes = still_sizes(data.dt)
         ds, us = [], []
         for seg, resets, _ in data.segments(0.0):
             d, u = np.empty(len(seg)), np.empty(len(seg))
-            still_statistics(still_state(), *_arrays(seg), resets, sizes, d, implied_state(), sizes2, u)
+            still_statistics(still_state(), *_arrays(seg), resets, sizes, d, u)
             ds.append(d[np.isfinite(d)])
             us.append(u[np.isfinite(u)])
         d = np.concatenate(ds) if ds else np.zeros(0)
@@ -249,7 +228,7 @@ class StillTest(Defaults):
         largest_u = float(u.max()) if len(u) else None
         on = seconds >= MIN_STILL_S
         limit = HEADROOM * largest + noise if on else 0.0
-        implied = HEADROOM * largest_u + NOISE_Z * sigma * IMPLIED_TAU_S / math.sqrt(sizes2[1]) if on else 0.0
+        implied = HEADROOM * largest_u + NOISE_Z * sigma * IMPLIED_TAU_S / math.sqrt(sizes[1]) if on else 0.0
         data.record["ukf-mlp/still"] = {"seconds": seconds, "largest": largest, "headroom": HEADROOM,
                                         "noise_sigma": sigma, "noise_z": NOISE_Z, "limit": limit,
                                         "largest_implied": largest_u, "implied": implied}
@@ -266,16 +245,14 @@ class StillTest(Defaults):
     @staticmethod
     def _settings(model, params):
         lim, imp = float(params["limit"]), float(params.get("implied", 0.0))
-        dt = model.sample_interval
-        return (still_sizes(dt), implied_sizes(dt), lim if lim > 0.0 else np.inf, imp if imp > 0.0 else np.inf)
+        return still_sizes(model.sample_interval), (lim if lim > 0.0 else np.inf), (imp if imp > 0.0 else np.inf)
 
     def run(self, model, params, trace, out, evidence) -> AlarmResult:
         from vids.pipeline.kernel import O_RESET
 
-        sizes, sizes2, limit, implied = self._settings(model, params)
         codes = np.zeros(len(out), dtype=np.int64)
-        still_run(still_state(), *_arrays(trace), np.ascontiguousarray(out[:, O_RESET] != 0.0), sizes, limit, codes,
-                  implied_state(), sizes2, implied)
+        still_run(still_state(), *_arrays(trace), np.ascontiguousarray(out[:, O_RESET] != 0.0),
+                  *self._settings(model, params), codes)
         return AlarmResult(codes != 0, suspect=codes)
 
     def stream(self, model, params, method) -> "StillStream":
@@ -294,15 +271,13 @@ class StillStream:
     statistic = 0.0
     suspect = 0
 
-    def __init__(self, sizes, sizes2, limit, implied):
-        self._args = (sizes, sizes2, limit, implied)
-        self._state, self._implied = still_state(), implied_state()
+    def __init__(self, sizes, limit, implied):
+        self._args = (sizes, limit, implied)
+        self._state = still_state()
 
     def reset(self) -> None:
         self._state[:] = still_state()
-        self._implied[:] = implied_state()
 
     def step(self, values, out, restart, abstain, r_accel) -> bool:
-        self.suspect = int(still_alarm(self._state, self._implied, values[3], values[0], values[5], *self._args,
-                                       restart))
+        self.suspect = int(still_alarm(self._state, values[3], values[0], values[5], *self._args, restart))
         return self.suspect != 0

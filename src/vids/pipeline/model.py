@@ -194,6 +194,11 @@ class Model:
         """The sample interval of the traces the model takes (``sample_interval / decimation``)."""
         return self.sample_interval / self.decimation
 
+    @property
+    def input_rate(self) -> float:
+        """The sample rate of the traces the model takes (Hz)."""
+        return 1.0 / self.input_interval
+
     # -- kernel configuration ---------------------------------------------------------------
     def kernel_config(self, method: str = DEFAULT_METHOD, threshold: float | None = None,
                       adapt: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +236,7 @@ class Model:
         if abs(dt / self.input_interval - 1.0) > RATE_TOLERANCE:
             raise InputError(
                 f"trace sampled every {dt:.6g} s ({1 / dt:.4g} Hz) but the model was trained at "
-                f"{1 / self.input_interval:.4g} Hz; resample the trace or train a model at this rate",
+                f"{self.input_rate:.4g} Hz; resample the trace or train a model at this rate",
                 file=source, column="t")
 
     def prepare(self, trace: pd.DataFrame, source: str | None = None) -> pd.DataFrame:

@@ -111,15 +111,12 @@ def stuck_limits(src, header) -> tuple:
 
 
 def kinematic(src, header) -> float:
-    """The kinematic test's threshold (inf: off; null in the header)."""
+    """The kinematic test's threshold (inf: off; null in the header, which format version 3 must have)."""
     if header["format_version"] < 3:
         return float("inf")
-    h = header["kinematic_threshold"]
-    if h is None:
-        return float("inf")
-    if not is_number(h) or h <= 0:
-        fail(src, f"kinematic_threshold must be a positive number or null, got {h!r}")
-    return float(h)
+    if "kinematic_threshold" not in header:
+        fail(src, "header field 'kinematic_threshold' is missing (format version 3 has it, null when off)")
+    return positive_or_off(src, header, "kinematic_threshold")
 
 
 def response(src, header, arrays, dt, key="response"):

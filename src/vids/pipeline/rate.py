@@ -86,8 +86,11 @@ class Decimated:
     (with the sample's own ``t``) on the samples between, as :func:`expand` does in batch."""
 
     def __init__(self, inner, m: int):
+        from vids.pipeline.monitor import sample_time
+
         self.inner = inner
         self.m = int(m)
+        self._time = sample_time  # the inner monitor's check of ``t``, for the samples it does not see
         self._count = 0
         self._last = None
 
@@ -106,8 +109,6 @@ class Decimated:
         if k % self.m == 0:
             self._last = self.inner.step(sample)
         else:
-            from vids.pipeline.monitor import sample_time
-
-            self._last = self._last._replace(t=sample_time(sample))
+            self._last = self._last._replace(t=self._time(sample))
         self._count = k + 1
         return self._last

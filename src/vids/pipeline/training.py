@@ -65,8 +65,8 @@ MIN_TRAIN_PAIRS = 200
 LATERAL_HEADROOM = 6.0
 #: headroom of the blocked-command test over its calibration on the training drives (then cross-fitted)
 BLOCKED_HEADROOM = 1.5
-#: and of its weak group: the model's errors look like a weaker actuator more often than like a blocked one, and
-#: at 1.5 the sedan's attack-free hour of `vids reproduce` held one such run (docs/results.md, "Round 12")
+#: and of its weak group: the model's errors look like a weaker actuator more often than like a blocked one, so
+#: its tail is the heavier (docs/results.md, "Round 12")
 WEAK_HEADROOM = 2.0
 #: training rows must vary at least this much (std of speed m/s, of accel m/s^2): a parked car
 #: gives thresholds ~0, so every later sample would alarm
