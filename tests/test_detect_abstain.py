@@ -142,6 +142,7 @@ def test_the_response_test_pauses_when_the_wheels_read_a_stop_that_the_filter_do
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.floats(-50.0, 50.0), min_size=1, max_size=1), st.integers(0, 2**31 - 1))
 def test_the_response_prediction_never_leaves_the_training_range(scale, seed):
+    from vids.model.net import input_major
     from vids.model.response import predict_step
 
     r = trained_model(profile="robust").response
@@ -149,8 +150,10 @@ def test_the_response_prediction_never_leaves_the_training_range(scale, seed):
     assert lo < hi
     rng = np.random.default_rng(seed)
     phi = r.mean + scale[0] * r.scale * rng.standard_normal(len(r.mean))
-    a, sigma = predict_step(phi, r.low, r.high, r.mean, r.scale, r.theta_mean, r.hidden_mean, r.theta_scale,
-                            r.hidden_scale, r.target, np.zeros(max(len(phi), r.hidden_mean, r.hidden_scale) + 8))
+    d = len(phi)
+    a, sigma = predict_step(phi, r.low, r.high, r.mean, r.scale, input_major(r.theta_mean, d, r.hidden_mean),
+                            r.hidden_mean, input_major(r.theta_scale, d, r.hidden_scale), r.hidden_scale, r.target,
+                            np.zeros(d), np.zeros(max(r.hidden_mean, r.hidden_scale)))
     assert lo <= a <= hi and sigma > 0
 
 

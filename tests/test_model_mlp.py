@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vids.model.inputs import N_IN
 from vids.model.mlp import (
@@ -87,3 +89,21 @@ def test_epoch_cap_is_reported():
     z, y = _data(200)
     rep = fit_mlp(z[:160], y[:160], z[160:], y[160:], np.random.default_rng(0), MlpConfig(max_epochs=3)).report
     assert rep.epochs_run == 3 and not rep.stopped_early
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 48), st.integers(0, 2**31 - 1))
+def test_input_major_forward_equals_the_row_major_one_bit_for_bit(n_in, hidden, seed):
+    """The response test's networks run input-major (vectorised over the hidden units): the same sums in the
+    same order, so the same output to the last bit, negative units (ReLU) included."""
+    from vids.model.net import init_net, input_major, net_forward, net_forward_t
+
+    rng = np.random.default_rng(seed)
+    theta = init_net(n_in, hidden, rng)
+    theta_t = input_major(theta, n_in, hidden)
+    pre = np.empty(hidden)
+    for z in rng.normal(size=(20, n_in)) * 3.0:
+        assert net_forward_t(theta_t, n_in, hidden, z, pre) == net_forward(theta, n_in, hidden, z)
+    ref = np.maximum(theta[n_in * hidden:n_in * hidden + hidden] + theta[:n_in * hidden].reshape(hidden, n_in) @ z, 0)
+    np.testing.assert_allclose(net_forward_t(theta_t, n_in, hidden, z, pre),
+                               ref @ theta[n_in * hidden + hidden:-1] + theta[-1], rtol=1e-12, atol=1e-12)

@@ -81,7 +81,7 @@ def hold_samples(dt: float) -> tuple[int, int]:
     return seconds_to_samples(HOLD_S, dt), seconds_to_samples(ENTRY_S, dt, least=1)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def automatic_step(st, throttle, torque, torque_min, hold, entry):
     """One sample; ``st`` = [samples since the state last held, 1 while latched, samples of evidence in a
     row] (mutated; start with :func:`new_state`).  The evidence latches once it has lasted ``entry``
@@ -119,7 +119,7 @@ def automatic_mask(trace, torque_min: float, dt: float) -> np.ndarray | None:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _run(st, throttle, torque, torque_min, hold, entry, out):
     for k in range(throttle.shape[0]):
         out[k] = automatic_step(st, throttle[k], torque[k], torque_min, hold, entry)

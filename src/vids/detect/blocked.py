@@ -125,7 +125,7 @@ def blocked_state() -> np.ndarray:
     return st
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def blocked_update(st, cfg, lam, speed):
     """Advance the sums by the log-likelihood ratios ``lam`` (one per hypothesis); returns ``(G, alarm)`` of the
     blocked group, then of the weak group."""
@@ -152,7 +152,7 @@ def blocked_update(st, cfg, lam, speed):
     return g0, a0, g1, a1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _group_alarm(st, cfg, n, group, g, h, pushed):
     """One group's alarm: on while its sum is over ``h`` and the evidence pushed within the hold; once the event is
     over its sums start afresh (no flicker while a large sum decays)."""
@@ -169,7 +169,7 @@ def _group_alarm(st, cfg, n, group, g, h, pushed):
     return alarm
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def blocked_reset(st):
     for j in range(SINCE):
         st[j] = 0.0

@@ -79,7 +79,7 @@ class Detector(Protocol):
         ...
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def window_reset(ring, acc):
     """Empty the window."""
     for i in range(acc.shape[0]):
@@ -89,7 +89,7 @@ def window_reset(ring, acc):
             ring[i, j] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def window_push(ring, acc, r):
     """Append residual ``r`` (length 3) to the window, dropping the oldest when full."""
     N = ring.shape[0]
@@ -125,7 +125,7 @@ def window_push(ring, acc, r):
     acc[A_HEAD] = head
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def window_stats(acc, w1, W2):
     """``(s1, s2)`` of the current window (0, 0 when empty)."""
     n = acc[A_COUNT]
@@ -143,7 +143,7 @@ def window_stats(acc, w1, W2):
     return s1, s2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def window_run(residuals, window, w1, W2, s1_out, s2_out):
     ring = np.zeros((window, 3))
     acc = np.zeros(ACC_SIZE)

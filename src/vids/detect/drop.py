@@ -84,7 +84,7 @@ def drop_statistics(speed: np.ndarray, accel: np.ndarray, dt: float) -> tuple[np
     return d, hit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drop_step(st, speed, accel, dt, limit, hold, reset):
     """One sample; ``st`` :data:`STATE_SIZE` (mutated); returns the alarm."""
     if reset:
@@ -105,7 +105,7 @@ def drop_step(st, speed, accel, dt, limit, hold, reset):
     return st[1] >= 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drop_run(st, speed, accel, resets, dt, limit, hold, out):
     """:func:`drop_step` over a trace into ``out`` (bool)."""
     for k in range(speed.shape[0]):

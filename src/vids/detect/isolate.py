@@ -120,7 +120,7 @@ def kinematic_statistics(trace, resets, dt: float, window: int, limit: float):
     return np.abs(out)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kinematic_step(ring, st, speed, accel, dt, window, limit):
     """Advance the kinematic check by one sample; returns :math:`\\kappa_k - b` (NaN until ``window`` samples)."""
     n = int(st[1])
@@ -152,7 +152,7 @@ def kinematic_step(ring, st, speed, accel, dt, window, limit):
     return dev
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_accel, s_response, z_response, dt, window,
                  limit, reset, kin_threshold=np.inf):
     """The suspect bitmask of one sample (rule in the module docstring); ``ny_*`` normalised innovations,
@@ -179,7 +179,7 @@ def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_acce
     return kin | _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit):
     if gated != 0:
         return gated
@@ -201,7 +201,7 @@ def _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit
     return COMMANDS
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def suspect_from_row(ring, st, alarm, row, offsets, speed, accel, s_response, z_response, dt, window, limit,
                      kin_threshold):
     r""":func:`suspect_step` of one sample from the estimator's output ``row`` (the streaming monitor's one
@@ -215,7 +215,7 @@ def suspect_from_row(ring, st, alarm, row, offsets, speed, accel, s_response, z_
                         z_response, dt, window, limit, row[offsets[3]] != 0.0, kin_threshold)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response, resets, dt, window, limit,
                 kin_threshold, out):
     """:func:`suspect_step` over whole arrays into ``out`` (int64 bitmasks)."""
@@ -224,7 +224,7 @@ def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response
                               s_response[k], z_response[k], dt, window, limit, resets[k], kin_threshold)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kinematic_run(ring, st, speed, accel, resets, dt, window, limit, out):
     r""":math:`\kappa_k - b` of whole arrays (the kinematic test's statistic, for calibration)."""
     for k in range(speed.shape[0]):

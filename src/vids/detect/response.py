@@ -87,7 +87,7 @@ def response_config(drift: float, tau: float, gate: float, threshold: float, dt:
                     dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def page_reset(st):
     """The test's state as after a reset: no offset, no sums, no recent evidence."""
     for i in range(STATE_SIZE):
@@ -96,7 +96,7 @@ def page_reset(st):
     st[5] = 1e9
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     """One residual ``e`` of scale ``sigma`` (NaN: missing, nothing moves); returns ``(p, alarm, z)``.
 
@@ -141,31 +141,39 @@ def page_step_z(st, cfg, e, sigma, reset, unit=np.inf):
     return max(gp, gm), alarm, z
 
 
-def scratch_size(n_in: int) -> int:
-    """Scratch a runner needs: the z-scored features, the features of a hypothesis, a ratio per hypothesis."""
-    return 2 * n_in + MAX_HYPOTHESES
+def scratch_size(n_in: int, hidden: int) -> int:
+    """Scratch a runner needs: the z-scored features, the features of a hypothesis, a ratio per hypothesis, the
+    hidden units of the larger network."""
+    return 2 * n_in + MAX_HYPOTHESES + hidden
 
 
-@njit(cache=True)
-def _blocked_ratios(phi, p2, zs, nb, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, accel, e0,
-                    sigma, gcfg, lam):
+@njit(cache=True, error_model="numpy")
+def _blocked_ratios(phi, p2, zs, pre, nb, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, accel, e0,
+                    sigma, a_hat, gcfg, lam):
     """:math:`\\lambda^j` of :mod:`vids.detect.blocked`: the model with the throttle and brake of its history
-    scaled by each hypothesis' factors (``gcfg``'s bank)."""
+    scaled by each hypothesis' factors (``gcfg``'s bank).  A hypothesis that changes nothing (the pedal it
+    scales was not pressed in the history) predicts ``a_hat`` and ``sigma``, those of the logged commands:
+    its ratio is formed from them without running the model again (the same arithmetic)."""
     d = phi.shape[0]
     for j in range(int(gcfg[B_N])):
         ft = gcfg[B_BANK + 3 * j]
         fb = gcfg[B_BANK + 3 * j + 1]
-        for i in range(d):
-            p2[i] = phi[i]
+        same = True
         for i in range(nb):
             p2[i] = ft * phi[i]
             p2[nb + i] = fb * phi[nb + i]
-        a_j, s_j = predict_step(p2, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs)
+            same = same and p2[i] == phi[i] and p2[nb + i] == phi[nb + i]
+        if same:
+            a_j, s_j = a_hat, sigma
+        else:
+            for i in range(2 * nb, d):
+                p2[i] = phi[i]
+            a_j, s_j = predict_step(p2, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs, pre)
         ej = accel - a_j
         lam[j] = np.log(sigma / s_j) + 0.5 * (e0 / sigma) ** 2 - 0.5 * (ej / s_j) ** 2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
                   hidden_s, target, cfg, gcfg, gst, throttle, brake, steer, speed, accel, gear, reset, pause, out):
     """Features, prediction and tests for one sample; ``out = [e, sigma, z, p, alarm, G, blocked alarm, G weak,
@@ -201,15 +209,17 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
     g_weak = 0.0
     weak_alarm = False
     if ok and np.isfinite(accel):
-        a_hat, sigma = predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs)
+        d = phi.shape[0]
+        a_hat, sigma = predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, zs[:d],
+                                    zs[2 * d + MAX_HYPOTHESES:])
         e = accel - a_hat
         if gcfg[B_ON] != 0.0:
             b = 0.0 if reset else st[0]  # the offset (grade, load) as the Page test tracks it
-            d = phi.shape[0]
             lam = zs[2 * d:2 * d + MAX_HYPOTHESES]  # views of the scratch: nothing allocated per sample
             if np.isfinite(speed) and speed >= gcfg[B_VMIN]:
-                _blocked_ratios(phi, zs[d:2 * d], zs[:d], bins.shape[0], lo, hi, mu, sd, theta_m, hidden_m,
-                                theta_s, hidden_s, target, accel - b, e - b, sigma, gcfg, lam)
+                _blocked_ratios(phi, zs[d:2 * d], zs[:d], zs[2 * d + MAX_HYPOTHESES:], bins.shape[0], lo, hi, mu, sd,
+                                theta_m, hidden_m, theta_s, hidden_s, target, accel - b, e - b, sigma, a_hat, gcfg,
+                                lam)
             else:  # no evidence there (blocked_update): the predictions are not needed
                 for j in range(MAX_HYPOTHESES):
                     lam[j] = 0.0
@@ -226,7 +236,7 @@ def response_step(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, 
     out[8] = 1.0 if weak_alarm else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def response_step_flat(ring, bins, state, model, layout, throttle, brake, steer, speed, accel, gear, reset, pause):
     """:func:`response_step` with its state and its model each in one flat array (what the streaming monitor
     calls per sample: five arrays where :func:`response_step` takes seventeen; the same arithmetic).
@@ -254,7 +264,7 @@ def flat_layout(n_gears: int, hidden_mean: int, hidden_scale: int, state_sizes, 
                  np.cumsum(model_sizes)].astype(np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def response_run(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
                  hidden_s, target, cfg, gcfg, gst, samples, resets, pauses, out):
     """:func:`response_step` over rows ``(throttle, brake, steer, speed, accel, gear)`` into ``out`` (n, 7)."""

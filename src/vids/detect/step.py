@@ -56,7 +56,7 @@ def hold_samples(dt: float) -> int:
     return seconds_to_samples(HOLD_S, dt)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_step(ring, st, speed, accel, dt, window, limit, threshold, hold, reset):
     """One sample of the step test; ``st`` :data:`STATE_SIZE` (mutated); returns the alarm."""
     if reset:
@@ -71,7 +71,7 @@ def step_step(ring, st, speed, accel, dt, window, limit, threshold, hold, reset)
     return st[STATE_SIZE - 1] <= hold
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_run(ring, st, speed, accel, resets, dt, window, limit, threshold, hold, out):
     """:func:`step_step` over a trace into ``out`` (bool)."""
     for k in range(speed.shape[0]):

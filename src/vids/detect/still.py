@@ -113,7 +113,7 @@ def still_sizes(dt: float) -> np.ndarray:
                     dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def still_step(st, speed, throttle, accel, sizes, reset):
     """The first statistic; ``st`` its :data:`STILL_SIZE` part (mutated); returns :math:`d_k` (NaN: none)."""
     if reset or not (speed == 0.0) or not (throttle <= PEDAL_REST) or not math.isfinite(accel):
@@ -145,7 +145,7 @@ def still_step(st, speed, throttle, accel, sizes, reset):
     return d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def implied_step(st, speed, throttle, accel, sizes, reset):
     """The implied speed; ``st`` its :data:`IMPLIED_SIZE` part (mutated); returns :math:`|u_k|` (NaN: none)."""
     if reset or not (speed == 0.0) or not math.isfinite(accel):
@@ -167,7 +167,7 @@ def implied_step(st, speed, throttle, accel, sizes, reset):
     return abs(st[4])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def still_alarm(st, speed, throttle, accel, sizes, limit, implied_limit, reset):
     """One sample of both statistics: the suspect bitmask of :mod:`vids.detect.isolate` (0: no alarm) -- the
     accelerometer where it reads beyond the slope, the speed or the accelerometer where they disagree on the
@@ -182,14 +182,14 @@ def still_alarm(st, speed, throttle, accel, sizes, limit, implied_limit, reset):
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def still_run(st, speed, throttle, accel, resets, sizes, limit, implied_limit, out):
     """:func:`still_alarm` over a trace into ``out`` (its suspect codes; bools: where it alarms)."""
     for k in range(speed.shape[0]):
         out[k] = still_alarm(st, speed[k], throttle[k], accel[k], sizes, limit, implied_limit, resets[k])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def still_statistics(st, speed, throttle, accel, resets, sizes, d, u):
     """:math:`d_k` and :math:`|u_k|` over a trace into ``d`` and ``u`` (NaN where there is none)."""
     for k in range(speed.shape[0]):

@@ -160,7 +160,7 @@ def stuck_limits(traces, dt: float, false_alarms_per_hour: float, watched=READIN
     return limits, record
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stuck_step(st, limits, speed_hat, speed, yaw_rate, accel, reset=False):
     """One sample; ``st`` ``(3, 3)`` = last value, run and the run's limit per reading (mutated); ``limits``
     :data:`LIMITS_SIZE` (the moving band's, then the slow band's; 3: no slow band); a ``reset`` forgets the
@@ -191,7 +191,7 @@ def stuck_step(st, limits, speed_hat, speed, yaw_rate, accel, reset=False):
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stuck_run(st, limits, speed_hat, readings, resets, out):
     """:func:`stuck_step` over rows of ``readings`` ``(n, 3)``; a reset forgets the runs."""
     for k in range(readings.shape[0]):

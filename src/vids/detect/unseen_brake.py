@@ -45,7 +45,7 @@ def new_state(window: int) -> tuple[np.ndarray, np.ndarray]:
     return np.zeros(max(int(window), 1)), np.zeros(2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def unseen_step(ring, st, r_accel, released, reset, updated=True):
     """Push this sample's explained share :math:`\\min(r, 0)` (0 unless ``released``; NaN counts 0) and
     return the window's sum of them, :math:`\\sum_j (r_j - \\tilde r_j)`; ``reset`` empties the window;
@@ -76,7 +76,7 @@ def unseen_step(ring, st, r_accel, released, reset, updated=True):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _run(ring, st, r_accel, released, resets, updated, out):
     for k in range(r_accel.shape[0]):
         out[k] = unseen_step(ring, st, r_accel[k], released[k], resets[k], updated[k])

@@ -44,6 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from vids.estimate.sigma import STATE_DIM
+
 #: bit of each channel in a gated mask, in state order
 GATE_BITS = {"speed": 1, "yaw_rate": 2, "accel": 4}
 
@@ -117,7 +119,7 @@ def _three(value, name) -> np.ndarray:
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def innovation_gate(x, P, z, mask, R, gate, release, counts, umask, y, s):
     """Decide which present readings enter the update; returns the gated bitmask.
 
@@ -128,7 +130,7 @@ def innovation_gate(x, P, z, mask, R, gate, release, counts, umask, y, s):
     consecutive gated samples (reset when it passes or is released).  ``P`` is
     changed only on a release (module docstring)."""
     gated = 0
-    n = x.shape[0]
+    n = STATE_DIM
     for i in range(n):
         umask[i] = mask[i]
         if mask[i] == 0.0:

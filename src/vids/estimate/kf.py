@@ -23,13 +23,14 @@ import numpy as np
 from numba import njit
 
 from vids.estimate.linalg import matmul
+from vids.estimate.sigma import STATE_DIM
 from vids.estimate.ukf import identity_update
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kf_predict(x, P, F, g, Q, M, v):
     """``x <- F x + g``, ``P <- F P F^T + Q`` in place (scratch: ``M`` >= 1 matrix, ``v`` >= n floats)."""
-    n = x.shape[0]
+    n = STATE_DIM
     xn = v[:n]
     FP = M[0]
     for i in range(n):
@@ -47,7 +48,7 @@ def kf_predict(x, P, F, g, Q, M, v):
             P[i, j] = s + Q[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kf_update(x, P, z, mask, R, y_out, S_out, M, v):
     """Kalman update in place with the present components of ``z`` (identity measurement,
     Joseph form).  Arguments and outputs as :func:`vids.estimate.ukf.ukf_update`; returns the NIS.

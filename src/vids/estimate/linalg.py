@@ -1,7 +1,8 @@
 """Small dense linear algebra for the filter kernels (numba): products, SPD solve, symmetrise, bound.
 
 Symbols: ``S`` a symmetric positive definite matrix, ``B`` right-hand sides,
-``L``/``T`` scratch matrices (the kernels never allocate in the hot path).
+``L``/``T`` scratch matrices (the kernels never allocate in the hot path).  Every matrix is
+:data:`~vids.estimate.sigma.STATE_DIM` x ``STATE_DIM`` (a compile-time size: the loops unroll).
 """
 
 from __future__ import annotations
@@ -9,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vids.estimate.sigma import guarded_cholesky
+from vids.estimate.sigma import STATE_DIM, guarded_cholesky
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def matmul(A, B, out):
     """``out = A B`` (square n x n; ``out`` must not alias ``A`` or ``B``)."""
-    n = A.shape[0]
+    n = STATE_DIM
     for i in range(n):
         for j in range(n):
             s = 0.0
@@ -24,10 +25,10 @@ def matmul(A, B, out):
             out[i, j] = s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def matmul_atb(A, B, out):
     """``out = A^T B`` (square n x n; no aliasing)."""
-    n = A.shape[0]
+    n = STATE_DIM
     for i in range(n):
         for j in range(n):
             s = 0.0
@@ -36,17 +37,17 @@ def matmul_atb(A, B, out):
             out[i, j] = s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_lower_mat(L, B, X):
-    """Solve ``L L^T X = B`` (``L`` lower Cholesky factor; ``B``, ``X`` of shape (m, k))."""
-    m = L.shape[0]
-    for c in range(B.shape[1]):
+    """Solve ``L L^T X = B`` (``L`` lower Cholesky factor; ``B``, ``X`` square as ``L``)."""
+    m = STATE_DIM
+    for c in range(STATE_DIM):
         for i in range(m):  # forward: L y = b
             s = B[i, c]
             for j in range(i):
                 s -= L[i, j] * X[j, c]
             X[i, c] = s / L[i, i]
-    for c in range(B.shape[1]):
+    for c in range(STATE_DIM):
         for i in range(m - 1, -1, -1):  # back: L^T x = y
             s = X[i, c]
             for j in range(i + 1, m):
@@ -54,10 +55,10 @@ def solve_lower_mat(L, B, X):
             X[i, c] = s / L[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_lower_vec(L, b, x):
     """Solve ``L L^T x = b`` for a vector ``b``."""
-    m = L.shape[0]
+    m = STATE_DIM
     for i in range(m):
         s = b[i]
         for j in range(i):
@@ -70,7 +71,7 @@ def solve_lower_vec(L, b, x):
         x[i] = s / L[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def condition_covariance(P, floor, ceiling, d):
     """Symmetrise ``P`` in place and keep its diagonal within ``[floor, ceiling]``.
 
@@ -80,7 +81,7 @@ def condition_covariance(P, floor, ceiling, d):
     ``ceiling * I``.  ``d`` is scratch (length n).  Returns True when anything
     beyond symmetrising was done.
     """
-    n = P.shape[0]
+    n = STATE_DIM
     finite = True
     for i in range(n):
         for j in range(n):

@@ -41,15 +41,31 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+#: the dimension of every filter state here, ``[speed, yaw_rate, accel]``: the kernels of this package
+#: take it as a compile-time size, so numba unrolls their 3 x 3 loops (docs/performance.md, "Round 13")
+STATE_DIM = 3
+
 
 @dataclass(frozen=True)
 class MerwePoints:
-    """Merwe scaled sigma points for dimension ``n`` (parameters as the module docstring)."""
+    """Merwe scaled sigma points for dimension ``n`` (parameters as the module docstring); the kernels
+    are compiled for ``n =`` :data:`STATE_DIM`.
+
+    >>> MerwePoints(2)
+    Traceback (most recent call last):
+    ...
+    ValueError: sigma points: the filters' state has 3 components ([speed, yaw_rate, accel]), got n=2
+    """
 
     n: int
     alpha: float = 1.0
     beta: float = 2.0
     kappa: float | None = None
+
+    def __post_init__(self):
+        if self.n != STATE_DIM:
+            raise ValueError(f"sigma points: the filters' state has {STATE_DIM} components ([speed, yaw_rate, "
+                             f"accel]), got n={self.n}")
 
     @property
     def kappa_(self) -> float:
@@ -79,10 +95,10 @@ class MerwePoints:
         return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cholesky_lower(A, L):
     """Plain Cholesky ``A = L L^T``; returns False (``L`` undefined) if a pivot is not positive."""
-    n = A.shape[0]
+    n = STATE_DIM
     for j in range(n):
         s = A[j, j]
         for k in range(j):
@@ -101,14 +117,14 @@ def cholesky_lower(A, L):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def guarded_cholesky(A, L, B):
     """Cholesky of ``A``; on failure retry with diagonal jitter growing tenfold (1e-12 ... 1e-3 of
     the largest diagonal), finally the diagonal square roots.  ``B`` is scratch (n x n).
     Returns the number of retries (0 when ``A`` was factorised as is)."""
     if cholesky_lower(A, L):
         return 0
-    n = A.shape[0]
+    n = STATE_DIM
     scale = 0.0
     for i in range(n):
         scale = max(scale, abs(A[i, i]))
@@ -131,12 +147,12 @@ def guarded_cholesky(A, L, B):
     return 11
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sigma_points(x, P, lam, sig, A, L, B):
     """Write the ``2n+1`` Merwe points of ``(x, P)`` into the rows of ``sig``; returns Cholesky retries.
 
     ``A``, ``L``, ``B`` are n x n scratch (no allocation in the hot path)."""
-    n = x.shape[0]
+    n = STATE_DIM
     c = n + lam
     for i in range(n):
         for j in range(n):
@@ -151,11 +167,11 @@ def sigma_points(x, P, lam, sig, A, L, B):
     return retries
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def unscented_transform(sig, Wm, Wc, noise, mean, cov):
     """Weighted mean and covariance of the rows of ``sig`` plus ``noise`` (filterpy's
     ``unscented_transform`` with additive noise), into ``mean`` and ``cov``."""
-    N, n = sig.shape
+    N, n = 2 * STATE_DIM + 1, STATE_DIM
     for i in range(n):
         s = 0.0
         for k in range(N):

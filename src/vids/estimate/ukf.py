@@ -42,21 +42,21 @@ import numpy as np
 from numba import njit
 
 from vids.estimate.linalg import matmul, matmul_atb, solve_lower_mat, solve_lower_vec
-from vids.estimate.sigma import guarded_cholesky, sigma_points, unscented_transform
+from vids.estimate.sigma import STATE_DIM, guarded_cholesky, sigma_points, unscented_transform
 
 
 #: scratch a :func:`ukf_update` / :func:`kf_update` needs: matrices (n x n) and vector floats
 N_MATS, N_VEC = 10, 16
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def masked_innovation_cov(S, mask):
     """Make ``S`` block-diagonal: identity rows/columns for absent components.
 
     The update then equals the update with the present components only: the
     inverse is block-diagonal too, and absent residuals and cross covariances are
     set to zero, so their gain columns vanish."""
-    m = S.shape[0]
+    m = STATE_DIM
     for a in range(m):
         if mask[a] == 0.0:
             for b in range(m):
@@ -65,7 +65,7 @@ def masked_innovation_cov(S, mask):
             S[a, a] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph):
     """Shared tail of both updates: gain, state, covariance, outputs; returns the NIS.
 
@@ -74,7 +74,7 @@ def finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph):
     covariance uses the Joseph form ``(I - K)P(I - K)^T + K R K^T`` (as
     filterpy's KalmanFilter), otherwise ``P - K S K^T`` (as filterpy's UKF).
     Measurement and state dimensions are equal (identity measurement)."""
-    n = x.shape[0]
+    n = STATE_DIM
     KT, L, T, A, AP = M[0], M[1], M[2], M[3], M[4]
     yv = v[0:n]
     Siy = v[n:2 * n]
@@ -124,10 +124,10 @@ def finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph):
     return nis
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _nothing_present(mask, y_out, S_out):
     """True when no reading is present; then the innovation is NaN and its covariance 0."""
-    n = mask.shape[0]
+    n = STATE_DIM
     for a in range(n):
         if mask[a] != 0.0:
             return False
@@ -138,7 +138,7 @@ def _nothing_present(mask, y_out, S_out):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
     """Update for the identity measurement in closed form: ``S = P + R``, ``Pxz = P``.
 
@@ -147,7 +147,7 @@ def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
     so this equals :func:`ukf_update` to rounding (tests check both, and filterpy);
     the fused monitor kernel uses it to save a Cholesky factorisation per sample.
     ``joseph`` picks the covariance form (see :func:`finish_update`)."""
-    n = x.shape[0]
+    n = STATE_DIM
     if _nothing_present(mask, y_out, S_out):
         return 0.0
     S, PxzT = M[5], M[6]
@@ -161,7 +161,7 @@ def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
     return finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ukf_update(x, P, z, mask, R, lam, Wm, Wc, y_out, S_out, sig, M, v):
     """Unscented update of ``(x, P)`` in place with the present components of ``z``.
 
@@ -170,7 +170,7 @@ def ukf_update(x, P, z, mask, R, lam, Wm, Wc, y_out, S_out, sig, M, v):
     Scratch: ``sig`` (2n+1, n), ``M`` (:data:`N_MATS`, n, n), ``v``
     (:data:`N_VEC`).  Returns the NIS (0 when nothing is present).
     """
-    n = x.shape[0]
+    n = STATE_DIM
     if _nothing_present(mask, y_out, S_out):
         return 0.0
     N = 2 * n + 1

@@ -95,7 +95,7 @@ class FleetState:
         return self.arena[self.start[i, j]:self.start[i, j] + self.size[i, j]]
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def _run_fleet(arena, start, size, samples, at, out):
     for i in prange(start.shape[0]):
         a, z = start[i], size[i]

@@ -64,7 +64,7 @@ def adapt_rate(residual_norm, learning_rate: float = 1e-3, s_rate: float = 10.0)
     return float(rate) if np.ndim(rate) == 0 else rate
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, norm, residual_norm, lr, s_rate,
                grad_clip, beta1, beta2, eps, work):
     """One bounded Adam step on one pair; returns the learning rate used (0 if skipped).

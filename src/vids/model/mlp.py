@@ -103,7 +103,7 @@ def init_params(hidden: int, rng: np.random.Generator) -> np.ndarray:
     return np.concatenate([w1.ravel(), b1, w2, b2])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mlp_forward(theta, hidden, z):
     """Network output for one normalised input row ``z`` (length 5)."""
     o1 = N_IN * hidden
@@ -118,7 +118,7 @@ def mlp_forward(theta, hidden, z):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mlp_accumulate_grad(theta, hidden, z, target, scale, g, pre):
     """Add ``scale * d(err^2)/d theta`` for one row to ``g``; return ``err = y_hat - target``.
 
@@ -146,7 +146,7 @@ def mlp_accumulate_grad(theta, hidden, z, target, scale, g, pre):
     return err
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def adam_update(theta, g, m, v, step, lr, beta1, beta2, eps, max_step):
     """One Adam step (PyTorch form) at 1-based ``step``; each element moves at most ``max_step``.
 
@@ -156,7 +156,7 @@ def adam_update(theta, g, m, v, step, lr, beta1, beta2, eps, max_step):
                           beta1, beta2, eps, max_step)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def adam_update_corrected(theta, g, m, v, step_size, inv_sqrt_c2, beta1, beta2, eps, max_step):
     """:func:`adam_update` with the bias corrections given (``lr / (1 - beta1^t)``,
     ``1 / sqrt(1 - beta2^t)``).  Moments below 1e-150 (m) and 1e-300 (v) are flushed to zero:
@@ -182,7 +182,7 @@ def adam_update_corrected(theta, g, m, v, step_size, inv_sqrt_c2, beta1, beta2, 
         theta[p] -= delta
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def train_epoch(theta, hidden, m, v, step0, inputs, targets, perm, lr, batch, beta1, beta2, eps):
     """One epoch of minibatch Adam over ``perm``; returns the mean training loss."""
     n = perm.shape[0]
@@ -205,7 +205,7 @@ def train_epoch(theta, hidden, m, v, step0, inputs, targets, perm, lr, batch, be
     return total / n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mse(theta, hidden, inputs, targets):
     """Mean squared error of the network over rows of ``inputs``."""
     total = 0.0

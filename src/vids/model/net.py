@@ -45,7 +45,7 @@ def init_net(n_in: int, hidden: int, rng: np.random.Generator) -> np.ndarray:
                            rng.uniform(-b_hid, b_hid, hidden), rng.uniform(-b_hid, b_hid, 1)])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def net_forward(theta, n_in, hidden, z):
     """Output for one normalised row ``z`` (length ``n_in``)."""
     o1 = n_in * hidden
@@ -61,7 +61,7 @@ def net_forward(theta, n_in, hidden, z):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _grad(theta, n_in, hidden, z, target, scale, g, pre):
     o1 = n_in * hidden
     o2 = o1 + hidden
@@ -88,7 +88,7 @@ def _grad(theta, n_in, hidden, z, target, scale, g, pre):
     return err
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _epoch(theta, n_in, hidden, m, v, step0, x, y, perm, lr, batch, beta1, beta2, eps):
     n = perm.shape[0]
     g = np.zeros(theta.shape[0])
@@ -119,7 +119,43 @@ def _epoch(theta, n_in, hidden, m, v, step0, x, y, perm, lr, batch, beta1, beta2
     return total / max(n, 1)
 
 
-@njit(cache=True)
+def input_major(theta: np.ndarray, n_in: int, hidden: int) -> np.ndarray:
+    """``theta`` with ``W1`` stored input-major (``d x H``, row-major), the layout :func:`net_forward_t` reads.
+
+    >>> th = np.arange(net_size(2, 3), dtype=float)
+    >>> input_major(th, 2, 3)[:6].tolist()
+    [0.0, 2.0, 4.0, 1.0, 3.0, 5.0]
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    o1 = n_in * hidden
+    return np.ascontiguousarray(np.concatenate([theta[:o1].reshape(hidden, n_in).T.ravel(), theta[o1:]]))
+
+
+@njit(cache=True, error_model="numpy")
+def net_forward_t(theta_t, n_in, hidden, z, pre):
+    """:func:`net_forward` of the same network with ``W1`` input-major (:func:`input_major`); ``pre`` is
+    scratch of ``hidden`` floats.
+
+    Each unit's sum runs over the inputs in the same order as :func:`net_forward`'s, so the output is the
+    same to the last bit; the units are summed side by side, which the compiler vectorises."""
+    o1 = n_in * hidden
+    o2 = o1 + hidden
+    for j in range(hidden):
+        pre[j] = theta_t[o1 + j]
+    for i in range(n_in):
+        zi = z[i]
+        base = i * hidden
+        for j in range(hidden):
+            pre[j] += theta_t[base + j] * zi
+    out = theta_t[o2 + hidden]
+    for j in range(hidden):
+        a = pre[j]
+        if a > 0.0:
+            out += theta_t[o2 + j] * a
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def net_run(theta, n_in, hidden, x, out):
     """:func:`net_forward` over every row of ``x`` into ``out``."""
     for k in range(x.shape[0]):

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vids.model.net import net_forward
+from vids.model.net import net_forward_t
 
 #: lag bins (seconds before now, [from, to)) over which the commands are averaged
 LAG_BINS = ((0.0, 0.05), (0.05, 0.1), (0.1, 0.15), (0.15, 0.25), (0.25, 0.4), (0.4, 0.6), (0.6, 1.0))
@@ -74,7 +74,7 @@ def n_features(n_gears: int) -> int:
     return 2 * len(LAG_BINS) + 3 + n_gears
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def features_step(ring, head_count, bins, n_gears, throttle, brake, steer, speed, gear, phi):
     """Push this sample's commands into ``ring`` (``(L, 2)``) and write the features into ``phi``.
 
@@ -132,7 +132,7 @@ def features_step(ring, head_count, bins, n_gears, throttle, brake, steer, speed
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def features_run(ring, head_count, bins, n_gears, samples, resets, phi, ok):
     """:func:`features_step` over rows ``(throttle, brake, steer, speed, gear)``; ``resets`` empty the ring."""
     for k in range(samples.shape[0]):
@@ -143,20 +143,21 @@ def features_run(ring, head_count, bins, n_gears, samples, resets, phi, ok):
         ok[k] = features_step(ring, head_count, bins, n_gears, s[0], s[1], s[2], s[3], s[4], phi[k])
 
 
-@njit(cache=True)
-def predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, z):
-    """``(a_hat, sigma_hat)`` for one feature row; ``target = [mean, scale, c, floor, low, high]``; ``z``
-    scratch."""
+@njit(cache=True, error_model="numpy")
+def predict_step(phi, lo, hi, mu, sd, theta_m, hidden_m, theta_s, hidden_s, target, z, pre):
+    """``(a_hat, sigma_hat)`` for one feature row; ``target = [mean, scale, c, floor, low, high]``; the
+    networks' weights input-major (:func:`vids.model.net.input_major`); ``z`` (``d`` floats) and ``pre``
+    (the larger hidden size) scratch."""
     d = phi.shape[0]
     outside = 0.0
     for i in range(d):
         v = min(max(phi[i], lo[i]), hi[i])
         outside += abs(phi[i] - v) / sd[i]
         z[i] = (v - mu[i]) / sd[i]
-    a = net_forward(theta_m, d, hidden_m, z) * target[1] + target[0]
+    a = net_forward_t(theta_m, d, hidden_m, z, pre) * target[1] + target[0]
     # never more than the car was seen to do (a briefly seen full-pedal launch is extrapolated far beyond)
     a = min(max(a, target[4]), target[5])
-    ls = net_forward(theta_s, d, hidden_s, z)
+    ls = net_forward_t(theta_s, d, hidden_s, z, pre)
     ls = min(max(ls, -20.0), 5.0)
     # never surer than RELATIVE_FLOOR of the predicted response (a tyre or a powertrain near its limit);
     # beyond the training envelope the model extrapolates: its scale grows with the distance

@@ -59,7 +59,7 @@ def norm_array(nz: Normaliser) -> np.ndarray:
                            [nz.target_mean, nz.target_scale]]).astype(np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clamp_norm(f, norm, i):
     """Input ``i`` clamped to the training envelope and z-scored."""
     lo = norm[NORM_LOW + i]
@@ -71,21 +71,21 @@ def _clamp_norm(f, norm, i):
     return (f - norm[NORM_MEAN + i]) / norm[NORM_SCALE + i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def normalise_inputs(feats, norm, z):
     """Clamp the raw inputs (:data:`vids.model.inputs.INPUTS`) to the envelope and z-score them into ``z``."""
     for i in range(N_IN):
         z[i] = _clamp_norm(feats[i], norm, i)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mlp_accel(theta, hidden, norm, feats, z):
     """The MLP's acceleration (m/s^2) for raw inputs ``feats``; ``z`` is scratch (length ``N_IN``)."""
     normalise_inputs(feats, norm, z)
     return mlp_forward(theta, hidden, z) * norm[NORM_TARGET + 1] + norm[NORM_TARGET]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def command_inputs(cmd, hist, feats):
     """Write the command inputs of :data:`vids.model.inputs.INPUTS` into ``feats``: ``cmd`` the commands
     (throttle, brake, steer) of the sample the prediction starts from, ``hist`` the ones before it, flat
@@ -100,7 +100,7 @@ def command_inputs(cmd, hist, feats):
             feats[i] = command_value(SOURCE[i], hist[o], hist[o + 1], hist[o + 2])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def learned_transition(x, feats, steer, theta, hidden, norm, yaw, dt, lead, z, out):
     """Learned transition of one state ``x`` into ``out``: ``feats`` holds the command inputs
     (:func:`command_inputs`; its state entries are overwritten), ``z`` scratch of length ``N_IN``."""
@@ -115,7 +115,7 @@ def learned_transition(x, feats, steer, theta, hidden, norm, yaw, dt, lead, z, o
     out[2] = a + (a_lead - a) / lead
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def learned_transition_points(sig, sig_f, feats, steer, theta, hidden, norm, yaw, dt, lead, base):
     """:func:`learned_transition` of every row of ``sig`` into ``sig_f`` at once.
 
@@ -156,7 +156,7 @@ def learned_transition_points(sig, sig_f, feats, steer, theta, hidden, norm, yaw
         sig_f[k, 2] = a + (a_lead - a) / lead
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def physics_matrices(dt, throttle, brake, kf, F, g):
     """``F`` and input term ``g`` of the baseline; ``kf`` = throttle gain, brake gain, r_travel/M."""
     for i in range(3):

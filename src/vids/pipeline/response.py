@@ -37,7 +37,7 @@ from vids.detect.response import (STATE_SIZE, flat_layout, response_config, resp
 #: columns of a runner's output
 OUT_SIZE = 9
 from vids.model.features import segments, usable_rows
-from vids.model.net import fit_net, net_predict
+from vids.model.net import fit_net, input_major, net_predict
 from vids.model.response import MAX_GEARS, ResponseModel, bin_samples, trace_features
 
 #: folds of the out-of-fold residuals the scale network learns from (the halves of each drive)
@@ -215,13 +215,16 @@ class ResponseRunner:
         self.gcfg = blocked_config(np.inf if blocked is None else blocked, dt, enabled=blocked is not None, bank=bank,
                                    weak_threshold=weak)
         m = model
-        self._fixed = (m.bins, m.n_gears, m.low, m.high, m.mean, m.scale, m.theta_mean, m.hidden_mean,
-                       m.theta_scale, m.hidden_scale, m.target, self.cfg, self.gcfg)
+        d = m.n_in
+        # the networks' first layers input-major (vids.model.net.net_forward_t: the same outputs, vectorised)
+        theta_mean = input_major(m.theta_mean, d, m.hidden_mean)
+        theta_scale = input_major(m.theta_scale, d, m.hidden_scale)
+        self._fixed = (m.bins, m.n_gears, m.low, m.high, m.mean, m.scale, theta_mean, m.hidden_mean,
+                       theta_scale, m.hidden_scale, m.target, self.cfg, self.gcfg)
         # streaming: the state's parts are views of one flat array, the model's constants one more
         # (vids.detect.response.response_step_flat: fewer arguments for numba to type on every sample)
-        d = m.n_in
-        sizes = (2, STATE_SIZE, d, scratch_size(d), BLOCKED_STATE, OUT_SIZE)
-        parts = (m.low, m.high, m.mean, m.scale, m.theta_mean, m.theta_scale, m.target, self.cfg, self.gcfg)
+        sizes = (2, STATE_SIZE, d, scratch_size(d, max(m.hidden_mean, m.hidden_scale)), BLOCKED_STATE, OUT_SIZE)
+        parts = (m.low, m.high, m.mean, m.scale, theta_mean, theta_scale, m.target, self.cfg, self.gcfg)
         self._model = np.ascontiguousarray(np.concatenate([np.asarray(p, dtype=np.float64) for p in parts]))
         self._layout = flat_layout(m.n_gears, m.hidden_mean, m.hidden_scale, sizes, [len(p) for p in parts])
         self._bins = np.ascontiguousarray(m.bins, dtype=np.float64)

@@ -62,7 +62,7 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 KINEMATIC_RELAX = 0.05  #: s, relaxation of v_y and r to the kinematic model at low speed
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def interp_clamped(xs, ys, x):
     """Piecewise-linear ``ys(x)`` over increasing ``xs``, constant beyond the ends."""
     n = xs.shape[0]
@@ -81,7 +81,7 @@ def interp_clamped(xs, ys, x):
     return ys[lo] + w * (ys[hi] - ys[lo])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def route_value(row, ds, s):
     """Linear interpolation of a route profile sampled every ``ds`` metres."""
     n = row.shape[0]
@@ -95,13 +95,13 @@ def route_value(row, ds, s):
     return row[i] + w * (row[i + 1] - row[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def engine_rpm(vx, gear, p, gears):
     """Engine speed (rpm) that the wheels impose in ``gear`` (1-based)."""
     return vx / p[P_RW] * gears[gear - 1] * p[P_FINAL] * RPM_PER_RAD_S
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def motor_torque(vx, pedal, p, gears, torque):
     """Electric motor torque (N m; negative: regenerating) at speed ``vx`` and pedal state ``pedal``.
 
@@ -117,7 +117,7 @@ def motor_torque(vx, pedal, p, gears, torque):
     return -(1.0 - pedal / u0) * limit * min(1.0, vx / p[P_REGEN_FADE])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def engine_speed(vx, thr, gear, p, gears):
     """Engine (or motor) speed in rpm: the wheels' through the gearbox, or the slipping converter's."""
     n_wheel = engine_rpm(vx, gear, p, gears)
@@ -127,7 +127,7 @@ def engine_speed(vx, thr, gear, p, gears):
     return lock + (p[P_STALL] - lock) * thr * (1.0 - n_wheel / lock)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def powertrain_outputs(states, p, gears, torque):
     """Per state row: engine (motor) rpm, motor torque (N m, 0 for an engine) and regeneration level 0..1."""
     n = states.shape[0]
@@ -142,7 +142,7 @@ def powertrain_outputs(states, p, gears, torque):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drive_force(vx, thr, gear, shifting, neutral, p, gears, torque):
     """Tractive force at the wheels (N) and the engine inertia reflected to them (kg).
 
@@ -179,7 +179,7 @@ def drive_force(vx, thr, gear, shifting, neutral, p, gears, torque):
     return t_wheel / p[P_RW], inertia
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tyre_force(alpha, fz, stiffness, mu, shape, curvature):
     """Pacejka magic-formula lateral force (N) of one axle; slope ``stiffness * fz`` at 0."""
     if fz <= 0.0:
@@ -189,7 +189,7 @@ def tyre_force(alpha, fz, stiffness, mu, shape, curvature):
     return mu * fz * math.sin(shape * math.atan(ba - curvature * (ba - math.atan(ba))))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lateral_rates(vx, vy, r, delta, ax, p):
     """``(dv_y/dt, dr/dt, F_yf)`` of the single-track model with Pacejka tyres (``vx > 0``)."""
     m, lf, lr = p[P_MASS], p[P_LF], p[P_LR]
@@ -206,7 +206,7 @@ def lateral_rates(vx, vy, r, delta, ax, p):
     return dvy, dr, fyf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _shift_logic(x, dt, p, gears):
     x[S_SINCE] += dt
     if x[S_SHIFT] > 0.0:
@@ -229,7 +229,7 @@ def _shift_logic(x, dt, p, gears):
             x[S_SINCE] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def substep(x, thr_cmd, brk_cmd, steer_cmd, dt, neutral, p, gears, torque, route, ds):
     """Advance state ``x`` in place by one Euler step of ``dt`` under the given actuator inputs."""
     if not neutral:
@@ -297,7 +297,7 @@ def substep(x, thr_cmd, brk_cmd, steer_cmd, dt, neutral, p, gears, torque, route
     x[S_DELTA] = delta + dt * rate
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(x0, before, after, split, n_sub, dt, p, gears, torque, route, ds):
     """One sample interval: ``n_sub`` substeps, inputs ``before`` for the first ``split``, then ``after``.
 
@@ -311,7 +311,7 @@ def advance(x0, before, after, split, n_sub, dt, p, gears, torque, route, ds):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_open_loop(x0, applied, neutral, n_sub, dt, delay, p, gears, torque, route, ds):
     """Batch: drive the plant with a whole command sequence; states at every sample.
 
