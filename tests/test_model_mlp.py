@@ -107,3 +107,21 @@ def test_input_major_forward_equals_the_row_major_one_bit_for_bit(n_in, hidden, 
     ref = np.maximum(theta[n_in * hidden:n_in * hidden + hidden] + theta[:n_in * hidden].reshape(hidden, n_in) @ z, 0)
     np.testing.assert_allclose(net_forward_t(theta_t, n_in, hidden, z, pre),
                                ref @ theta[n_in * hidden + hidden:-1] + theta[-1], rtol=1e-12, atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 600), st.floats(-300, 300), st.floats(1e-6, 1e6), st.integers(0, 2**31 - 1))
+def test_the_quick_norm_test_never_skips_a_clip_the_plain_sum_would_make(n, log_scale, clip, seed):
+    """The adaptation skips the plain gradient norm only when four partial sums say it is below the clip:
+    whenever they say so, the plain sum agrees (so the same steps are clipped as before)."""
+    from vids.model.adapt import _surely_below
+
+    rng = np.random.default_rng(seed)
+    g = rng.standard_normal(n) * 2.0 ** (log_scale / 10)
+    for limit in (clip, float(g @ g), float(np.sum(g * g)) * (1 + 1e-12), float(np.sum(g * g)) * (1 + 1e-9)):
+        plain = 0.0
+        for v in g:
+            plain += v * v
+        if _surely_below(g, limit):
+            assert plain < limit
+    assert _surely_below(g, float(np.sum(g * g)) * (1 + 1e-9)) or not np.isfinite(np.sum(g * g))

@@ -65,6 +65,28 @@ def adapt_rate(residual_norm, learning_rate: float = 1e-3, s_rate: float = 10.0)
 
 
 @njit(cache=True, error_model="numpy")
+def _surely_below(g, limit):
+    """True when :math:`\\|g\\|^2` is certainly below ``limit`` (finite): four interleaved partial sums (four
+    independent chains, where the plain sum is one long one), with a relative margin of 1e-10 far beyond
+    their rounding difference from the plain sum (under 3e-11 for any ``g`` of fewer than 10^5 entries).  So the
+    plain sum, and the clipping it decides, is only formed when it may matter: the result is the same."""
+    n = g.shape[0]
+    q = n - n % 4
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    for p in range(0, q, 4):
+        s0 += g[p] * g[p]
+        s1 += g[p + 1] * g[p + 1]
+        s2 += g[p + 2] * g[p + 2]
+        s3 += g[p + 3] * g[p + 3]
+    for p in range(q, n):
+        s0 += g[p] * g[p]
+    return (s0 + s1) + (s2 + s3) < limit * (1.0 - 1e-10)
+
+
+@njit(cache=True, error_model="numpy")
 def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, norm, residual_norm, lr, s_rate,
                grad_clip, beta1, beta2, eps, work):
     """One bounded Adam step on one pair; returns the learning rate used (0 if skipped).
@@ -84,15 +106,16 @@ def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, no
     normalise_inputs(past_inputs, norm, z)
     target = (accel_now - norm[NORM_TARGET]) / norm[NORM_TARGET + 1]
     mlp_accumulate_grad(theta, hidden, z, target, 1.0, g, pre)
-    gn = 0.0
-    for p in range(g.shape[0]):
-        gn += g[p] * g[p]
-    gn = np.sqrt(gn)
-    if not np.isfinite(gn):
-        return 0.0
-    if gn > grad_clip:
+    if not _surely_below(g, grad_clip * grad_clip):
+        gn = 0.0
         for p in range(g.shape[0]):
-            g[p] *= grad_clip / gn
+            gn += g[p] * g[p]
+        gn = np.sqrt(gn)
+        if not np.isfinite(gn):
+            return 0.0
+        if gn > grad_clip:
+            for p in range(g.shape[0]):
+                g[p] *= grad_clip / gn
     adam_update_corrected(theta, g, m, v, rate / (1.0 - beta1_t), 1.0 / np.sqrt(1.0 - beta2_t), beta1, beta2, eps,
                           rate)
     return rate
