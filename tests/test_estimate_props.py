@@ -81,3 +81,35 @@ def test_nis_is_consistent_on_attack_free_data(method):
     """Mean NIS is about the measurement dimension (3) on attack-free data."""
     v = trained_model().detect(drive(200.0, seed=50), method=method)
     assert 2.0 < np.nanmean(v["nis"]) < 5.0
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([(1, 1, 1), (1, 0, 1), (0, 1, 1), (1, 1, 0), (0, 0, 1)]),
+       st.floats(-12, 2))
+def test_the_adjugate_update_equals_the_cholesky_one(seed, present, log_r):
+    """The monitor's 3 x 3 update (the inverse written out) against the guarded-Cholesky closed form: the same
+    state, covariance, innovation, its covariance and NIS to rounding (1e-9 relative, 1e-11 of the prior's
+    scale: the posterior covariance is a difference of nearly equal terms in both forms), absent readings
+    included; a near-singular S takes the Cholesky path itself."""
+    from vids.estimate.ukf import N_MATS, N_VEC, adjugate_update, identity_update
+
+    rng = np.random.default_rng(seed)
+    mask = np.array(present, dtype=float)
+    for P0 in (_spd(rng, scale=rng.uniform(0.01, 3)), np.ones((3, 3)) + 1e-15 * np.eye(3)):
+        R = np.diag(10.0 ** (log_r + rng.uniform(-1, 1, 3)))
+        if P0[0, 1] == 1.0:  # rank one plus a vanishing R: det S is ~0, the fallback runs
+            R = np.diag([1e-300, 1e-300, 1e-300])
+        x0 = rng.normal(size=3)
+        z = x0 + rng.normal(size=3)
+        outs = []
+        for update in ("adjugate", "cholesky"):
+            x, P, y, S = x0.copy(), P0.copy(), np.empty(3), np.empty((3, 3))
+            M, v = np.zeros((N_MATS, 3, 3)), np.zeros(N_VEC)
+            if update == "adjugate":
+                nis = adjugate_update(x, P, z, mask, R, y, S, M, v)
+            else:
+                nis = identity_update(x, P, z, mask, R, y, S, M, v, False)
+            outs.append((x, P, y, S, np.array([nis])))
+        for a, b in zip(*outs):
+            scale = max(1.0, float(np.abs(P0).max()), float(np.nanmax(np.abs(b))))
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-11 * scale, equal_nan=True)

@@ -29,9 +29,13 @@ identity blocks for absent readings, :func:`masked_innovation_cov`, which is
 exactly the update with the present readings alone).  Because :math:`h` is the
 identity, the unscented measurement transform of re-drawn points is exact:
 :math:`\\bar z = \\bar x`, :math:`S = \\bar P + R`, :math:`P_{xz} = \\bar P`.
-:func:`identity_update` computes that closed form (the monitor kernel uses it;
-one Cholesky fewer per sample), :func:`ukf_update` the sigma-point form; tests
-check both against filterpy 2.0.0 to 1e-9.  NIS is
+:func:`identity_update` computes that closed form (one Cholesky fewer per
+sample), :func:`ukf_update` the sigma-point form; tests check both against
+filterpy 2.0.0 to 1e-9.  The monitor kernel uses :func:`adjugate_update`: the
+same closed form with :math:`S^{-1} = \\operatorname{adj}(S) / \\det S` written out for
+the 3 x 3 case (one division where the Cholesky solves take 27 in chains;
+:math:`P \\leftarrow \\bar P - K P_{xz}^T`, equal to :math:`\\bar P - K S K^T`), which
+falls back to :func:`identity_update` where :math:`\\det S` is not safely positive.  NIS is
 :math:`y^T S^{-1} y`.  Kernels take preallocated scratch (``work``) so the hot
 path never allocates (and never reshapes: numba's reshape costs ~50 ns).
 """
@@ -159,6 +163,84 @@ def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
         for i in range(n):
             PxzT[a, i] = P[a, i] if mask[a] != 0.0 else 0.0
     return finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph)
+
+
+#: the adjugate inverse is used while det S exceeds this fraction of the product of S's diagonal (a
+#: well-conditioned S: the identity-floored measurement noise keeps it so); below, the guarded Cholesky
+ADJUGATE_MIN_DET = 1e-9
+
+
+@njit(cache=True, error_model="numpy")
+def adjugate_update(x, P, z, mask, R, y_out, S_out, M, v):
+    """:func:`identity_update` (``P - K S K^T`` form) with the 3 x 3 inverse in closed form.
+
+    :math:`S^{-1} = \\operatorname{adj}(S)/\\det S`, :math:`K = P_{xz} S^{-1}`, :math:`x \\mathrel{+}= K y`,
+    :math:`P \\mathrel{-}= K P_{xz}^T`; absent readings as in :func:`identity_update` (identity rows of
+    :math:`S`, zero columns of :math:`P_{xz}`).  Equal to it to rounding (a test checks 1e-12); where
+    :math:`\\det S \\le` :data:`ADJUGATE_MIN_DET` times the product of the diagonal (or is not finite) the
+    guarded Cholesky form runs instead.  ``M``, ``v`` scratch as :func:`identity_update`'s."""
+    if _nothing_present(mask, y_out, S_out):
+        return 0.0
+    S = M[5]
+    for a in range(STATE_DIM):
+        for b in range(STATE_DIM):
+            S[a, b] = P[a, b] + R[a, b]
+            S_out[a, b] = S[a, b] if (mask[a] != 0.0 and mask[b] != 0.0) else 0.0
+    masked_innovation_cov(S, mask)
+    c00 = S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1]
+    c01 = S[0, 2] * S[2, 1] - S[0, 1] * S[2, 2]
+    c02 = S[0, 1] * S[1, 2] - S[0, 2] * S[1, 1]
+    det = S[0, 0] * c00 + S[1, 0] * c01 + S[2, 0] * c02
+    if not det > ADJUGATE_MIN_DET * S[0, 0] * S[1, 1] * S[2, 2] or not np.isfinite(det):
+        return identity_update(x, P, z, mask, R, y_out, S_out, M, v, False)  # re-forms S and its outputs
+    Si = M[6]
+    inv = 1.0 / det
+    Si[0, 0] = c00 * inv
+    Si[0, 1] = c01 * inv
+    Si[0, 2] = c02 * inv
+    Si[1, 1] = (S[0, 0] * S[2, 2] - S[0, 2] * S[2, 0]) * inv
+    Si[1, 2] = (S[0, 2] * S[1, 0] - S[0, 0] * S[1, 2]) * inv
+    Si[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) * inv
+    Si[1, 0] = Si[0, 1]
+    Si[2, 0] = Si[0, 2]
+    Si[2, 1] = Si[1, 2]
+    y = v[0:STATE_DIM]
+    w = v[STATE_DIM:2 * STATE_DIM]
+    for a in range(STATE_DIM):
+        if mask[a] != 0.0:
+            y[a] = z[a] - x[a]
+            y_out[a] = y[a]
+        else:
+            y[a] = 0.0
+            y_out[a] = np.nan
+    nis = 0.0
+    for a in range(STATE_DIM):
+        s = 0.0
+        for b in range(STATE_DIM):
+            s += Si[a, b] * y[b]
+        w[a] = s
+        nis += y[a] * s
+    Pxz, K = M[7], M[8]
+    for i in range(STATE_DIM):
+        for a in range(STATE_DIM):
+            Pxz[i, a] = P[i, a] if mask[a] != 0.0 else 0.0
+    for i in range(STATE_DIM):
+        dx = 0.0
+        for a in range(STATE_DIM):
+            s = 0.0
+            for b in range(STATE_DIM):
+                s += Pxz[i, b] * Si[b, a]
+            K[i, a] = s
+        for a in range(STATE_DIM):  # K y, not P_xz (S^-1 y): an absurd reading stays finite through K <= 1
+            dx += K[i, a] * y[a]
+        x[i] += dx
+    for i in range(STATE_DIM):
+        for j in range(STATE_DIM):
+            s = 0.0
+            for a in range(STATE_DIM):
+                s += K[i, a] * Pxz[j, a]
+            P[i, j] -= s
+    return nis
 
 
 @njit(cache=True, error_model="numpy")

@@ -26,7 +26,7 @@ One step at time ``t`` with commands and readings:
    in a row; ``gated`` is the bitmask; gate 0 skips this step entirely), then
    an update with the readings that are present and not gated (finite; UKF:
    the exact closed form for the identity measurement,
-   :func:`vids.estimate.ukf.identity_update`; KF: Joseph form).  A gated
+   :func:`vids.estimate.ukf.adjugate_update`; KF: Joseph form).  A gated
    reading's innovation (against the prediction) is still reported and enters
    the window; a sample with a gated reading is neither adapted on nor used as
    an adaptation input.  No reading present:
@@ -58,7 +58,7 @@ from vids.estimate.gating import innovation_gate
 from vids.estimate.kf import kf_predict
 from vids.estimate.linalg import condition_covariance
 from vids.estimate.sigma import sigma_points, unscented_transform
-from vids.estimate.ukf import N_MATS, N_VEC, identity_update
+from vids.estimate.ukf import N_MATS, N_VEC, adjugate_update, identity_update
 from vids.model.adapt import adapt_step
 from vids.model.inputs import MAX_LAG, N_IN, STATE_COLUMN, STATE_INPUTS
 from vids.model.transition import NORM_SIZE, command_inputs, learned_transition_points, physics_matrices
@@ -330,9 +330,12 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
             gated = innovation_gate(x, P, z, mask, mats[M_R], cfg[C_GATE:C_GATE + 3], cfg[C_GREL:C_GREL + 3],
                                     fs[F_GCOUNT:F_GCOUNT + 3], umask, work[W_GATE_Y:W_GATE_Y + 3],
                                     work[W_GATE_S:W_GATE_S + 3])
-        # UKF: the identity measurement makes the unscented update exact in closed form
-        # (vids.estimate.ukf.identity_update; P - K S K^T as filterpy's UKF); KF: Joseph form
-        nis = identity_update(x, P, z, umask, mats[M_R], y, S, mu, wu, cfg[C_METHOD] != UKF_MLP)
+        # UKF: the identity measurement makes the unscented update exact in closed form, the 3 x 3 inverse
+        # written out (vids.estimate.ukf.adjugate_update; P - K S K^T as filterpy's UKF); KF: Joseph form
+        if cfg[C_METHOD] == UKF_MLP:
+            nis = adjugate_update(x, P, z, umask, mats[M_R], y, S, mu, wu)
+        else:
+            nis = identity_update(x, P, z, umask, mats[M_R], y, S, mu, wu, True)
         rnorm2 = 0.0
         for i in range(3):
             r[i] = 0.0
