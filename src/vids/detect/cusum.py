@@ -89,7 +89,7 @@ def window_reset(ring, acc):
             ring[i, j] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def window_push(ring, acc, r):
     """Append residual ``r`` (length 3) to the window, dropping the oldest when full."""
     N = ring.shape[0]
@@ -125,7 +125,7 @@ def window_push(ring, acc, r):
     acc[A_HEAD] = head
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def window_stats(acc, w1, W2):
     """``(s1, s2)`` of the current window (0, 0 when empty)."""
     n = acc[A_COUNT]

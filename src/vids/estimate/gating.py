@@ -119,7 +119,7 @@ def _three(value, name) -> np.ndarray:
     return a
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def innovation_gate(x, P, z, mask, R, gate, release, counts, umask, y, s):
     """Decide which present readings enter the update; returns the gated bitmask.
 

@@ -71,7 +71,7 @@ def solve_lower_vec(L, b, x):
         x[i] = s / L[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def condition_covariance(P, floor, ceiling, d):
     """Symmetrise ``P`` in place and keep its diagonal within ``[floor, ceiling]``.
 

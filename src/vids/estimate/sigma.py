@@ -95,7 +95,7 @@ class MerwePoints:
         return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def cholesky_lower(A, L):
     """Plain Cholesky ``A = L L^T``; returns False (``L`` undefined) if a pivot is not positive."""
     n = STATE_DIM
@@ -147,7 +147,7 @@ def guarded_cholesky(A, L, B):
     return 11
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def sigma_points(x, P, lam, sig, A, L, B):
     """Write the ``2n+1`` Merwe points of ``(x, P)`` into the rows of ``sig``; returns Cholesky retries.
 
@@ -167,7 +167,7 @@ def sigma_points(x, P, lam, sig, A, L, B):
     return retries
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def unscented_transform(sig, Wm, Wc, noise, mean, cov):
     """Weighted mean and covariance of the rows of ``sig`` plus ``noise`` (filterpy's
     ``unscented_transform`` with additive noise), into ``mean`` and ``cov``."""

@@ -53,7 +53,7 @@ from vids.estimate.sigma import STATE_DIM, guarded_cholesky, sigma_points, unsce
 N_MATS, N_VEC = 10, 16
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def masked_innovation_cov(S, mask):
     """Make ``S`` block-diagonal: identity rows/columns for absent components.
 
@@ -128,7 +128,7 @@ def finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph):
     return nis
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _nothing_present(mask, y_out, S_out):
     """True when no reading is present; then the innovation is NaN and its covariance 0."""
     n = STATE_DIM
@@ -170,7 +170,7 @@ def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
 ADJUGATE_MIN_DET = 1e-9
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def adjugate_update(x, P, z, mask, R, y_out, S_out, M, v):
     """:func:`identity_update` (``P - K S K^T`` form) with the 3 x 3 inverse in closed form.
 

@@ -64,7 +64,7 @@ def adapt_rate(residual_norm, learning_rate: float = 1e-3, s_rate: float = 10.0)
     return float(rate) if np.ndim(rate) == 0 else rate
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _surely_below(g, limit):
     """True when :math:`\\|g\\|^2` is certainly below ``limit`` (finite): four interleaved partial sums (four
     independent chains, where the plain sum is one long one), with a relative margin of 1e-10 far beyond
@@ -86,7 +86,7 @@ def _surely_below(g, limit):
     return (s0 + s1) + (s2 + s3) < limit * (1.0 - 1e-10)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def adapt_step(theta, m, v, beta1_t, beta2_t, past_inputs, accel_now, hidden, norm, residual_norm, lr, s_rate,
                grad_clip, beta1, beta2, eps, work):
     """One bounded Adam step on one pair; returns the learning rate used (0 if skipped).

@@ -109,7 +109,7 @@ I_PEDAL, I_STEER, I_SPEED, I_YAW, I_ACCEL = (
     next(k for k, i in enumerate(INPUTS) if i.source == s and i.lag == 0) for s in REQUIRED)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def command_value(code, throttle, brake, steer):
     """The value of command source ``code`` (0 pedal, 1 throttle, 2 brake, 3 steer)."""
     if code == 0:

@@ -118,7 +118,7 @@ def mlp_forward(theta, hidden, z):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def mlp_accumulate_grad(theta, hidden, z, target, scale, g, pre):
     """Add ``scale * d(err^2)/d theta`` for one row to ``g``; return ``err = y_hat - target``.
 
@@ -156,7 +156,7 @@ def adam_update(theta, g, m, v, step, lr, beta1, beta2, eps, max_step):
                           beta1, beta2, eps, max_step)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def adam_update_corrected(theta, g, m, v, step_size, inv_sqrt_c2, beta1, beta2, eps, max_step):
     """:func:`adam_update` with the bias corrections given (``lr / (1 - beta1^t)``,
     ``1 / sqrt(1 - beta2^t)``).  Moments below 1e-150 (m) and 1e-300 (v) are flushed to zero:

@@ -59,7 +59,7 @@ def norm_array(nz: Normaliser) -> np.ndarray:
                            [nz.target_mean, nz.target_scale]]).astype(np.float64)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _clamp_norm(f, norm, i):
     """Input ``i`` clamped to the training envelope and z-scored."""
     lo = norm[NORM_LOW + i]
@@ -85,7 +85,7 @@ def mlp_accel(theta, hidden, norm, feats, z):
     return mlp_forward(theta, hidden, z) * norm[NORM_TARGET + 1] + norm[NORM_TARGET]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def command_inputs(cmd, hist, feats):
     """Write the command inputs of :data:`vids.model.inputs.INPUTS` into ``feats``: ``cmd`` the commands
     (throttle, brake, steer) of the sample the prediction starts from, ``hist`` the ones before it, flat
@@ -115,7 +115,7 @@ def learned_transition(x, feats, steer, theta, hidden, norm, yaw, dt, lead, z, o
     out[2] = a + (a_lead - a) / lead
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def learned_transition_points(sig, sig_f, feats, steer, theta, hidden, norm, yaw, dt, lead, base):
     """:func:`learned_transition` of every row of ``sig`` into ``sig_f`` at once.
 

@@ -42,7 +42,7 @@ K_GRID = np.concatenate([[0.0], np.logspace(-5, -1, 81)])
 ALPHA_MAX = 0.999
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def yaw_transition(yaw_rate, speed, steer, alpha, gain, understeer):
     """One step of the lagged single-track yaw model."""
     return alpha * yaw_rate + gain * speed * steer / (1.0 + understeer * speed * speed)

@@ -197,7 +197,7 @@ class KernelState:
                 self.sig)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _initialise(fs, P, acc, ring, featq, cfg, mats, z, complete, out):
     window_reset(ring, acc)
     for i in range(3):
@@ -228,7 +228,7 @@ def _initialise(fs, P, acc, ring, featq, cfg, mats, z, complete, out):
         fs[F_INIT] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _predict(x, P, cmd, hist, cfg, mats, theta, w, smat, sig):
     """One prediction with commands ``cmd`` (``hist`` the ones before them); ``w`` (>= hidden + 2 N_IN floats),
     ``smat`` (>= 4), ``sig`` (2, 7, 3) scratch."""
@@ -403,7 +403,7 @@ def step(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, out, t
     _push_features(fs, featq, cmd, fs[F_HIST:F_HIST + 3 * HIST_ROWS], z, n_avail == 3 and cmd_ok and gated == 0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _push_features(fs, featq, cmd, hist, z, complete):
     """Remember this sample's MLP inputs (its commands ``cmd``, the earlier ones ``hist``, its readings ``z``)
     for the adaptation pair ``lead`` samples later."""
