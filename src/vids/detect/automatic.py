@@ -119,7 +119,7 @@ def automatic_mask(trace, torque_min: float, dt: float) -> np.ndarray | None:
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _run(st, throttle, torque, torque_min, hold, entry, out):
     for k in range(throttle.shape[0]):
         out[k] = automatic_step(st, throttle[k], torque[k], torque_min, hold, entry)

@@ -105,7 +105,7 @@ def drop_step(st, speed, accel, dt, limit, hold, reset):
     return st[1] >= 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def drop_run(st, speed, accel, resets, dt, limit, hold, out):
     """:func:`drop_step` over a trace into ``out`` (bool)."""
     for k in range(speed.shape[0]):

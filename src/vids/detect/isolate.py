@@ -215,7 +215,7 @@ def suspect_from_row(ring, st, alarm, row, offsets, speed, accel, s_response, z_
                         z_response, dt, window, limit, row[offsets[3]] != 0.0, kin_threshold)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response, resets, dt, window, limit,
                 kin_threshold, out):
     """:func:`suspect_step` over whole arrays into ``out`` (int64 bitmasks)."""
@@ -224,7 +224,7 @@ def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response
                               s_response[k], z_response[k], dt, window, limit, resets[k], kin_threshold)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def kinematic_run(ring, st, speed, accel, resets, dt, window, limit, out):
     r""":math:`\kappa_k - b` of whole arrays (the kinematic test's statistic, for calibration)."""
     for k in range(speed.shape[0]):

@@ -101,7 +101,7 @@ def page_step(g, r0, r1, r2, w0, w1, w2, drift, reset, cap):
     return g[0] if g[0] > g[1] else g[1]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def page_run(g, residuals, resets, w, drift, cap, out):
     """:func:`page_step` over a whole ``(n, 3)`` residual array into ``out``."""
     for k in range(residuals.shape[0]):

@@ -264,7 +264,7 @@ def flat_layout(n_gears: int, hidden_mean: int, hidden_scale: int, state_sizes, 
                  np.cumsum(model_sizes)].astype(np.int64)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def response_run(ring, head_count, st, phi, zs, bins, n_gears, lo, hi, mu, sd, theta_m, hidden_m, theta_s,
                  hidden_s, target, cfg, gcfg, gst, samples, resets, pauses, out):
     """:func:`response_step` over rows ``(throttle, brake, steer, speed, accel, gear)`` into ``out`` (n, 7)."""

@@ -71,7 +71,7 @@ def step_step(ring, st, speed, accel, dt, window, limit, threshold, hold, reset)
     return st[STATE_SIZE - 1] <= hold
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def step_run(ring, st, speed, accel, resets, dt, window, limit, threshold, hold, out):
     """:func:`step_step` over a trace into ``out`` (bool)."""
     for k in range(speed.shape[0]):

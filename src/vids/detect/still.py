@@ -182,7 +182,7 @@ def still_alarm(st, speed, throttle, accel, sizes, limit, implied_limit, reset):
     return code
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def still_run(st, speed, throttle, accel, resets, sizes, limit, implied_limit, out):
     """:func:`still_alarm` over a trace into ``out`` (its suspect codes; bools: where it alarms)."""
     for k in range(speed.shape[0]):

@@ -191,7 +191,7 @@ def stuck_step(st, limits, speed_hat, speed, yaw_rate, accel, reset=False):
     return code
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def stuck_run(st, limits, speed_hat, readings, resets, out):
     """:func:`stuck_step` over rows of ``readings`` ``(n, 3)``; a reset forgets the runs."""
     for k in range(readings.shape[0]):

@@ -76,7 +76,7 @@ def unseen_step(ring, st, r_accel, released, reset, updated=True):
     return total
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _run(ring, st, r_accel, released, resets, updated, out):
     for k in range(r_accel.shape[0]):
         out[k] = unseen_step(ring, st, r_accel[k], released[k], resets[k], updated[k])

@@ -84,9 +84,10 @@ def merge_schemas(schemas) -> pa.Schema:
 
 
 def to_arrow(table: pd.DataFrame, vehicle: str, schema: pa.Schema) -> pa.Table:
-    """One vehicle's verdict table in the dataset's ``schema`` (absent columns as nulls)."""
-    own = pa.Table.from_pandas(table, preserve_index=False)
-    extra = set(own.column_names) - set(schema.names)
+    """One vehicle's verdict table in the dataset's ``schema`` (absent columns as nulls, NaN as null as
+    :meth:`pyarrow.Table.from_pandas` makes it), column by column from the frame's arrays (no pandas
+    block conversion)."""
+    extra = set(table.columns) - set(schema.names)
     if extra:  # the probe missed a column: a bug, never silently dropped data
         raise RuntimeError(f"verdict columns {sorted(extra)} are not in the fleet's schema")
     n = len(table)
@@ -94,8 +95,10 @@ def to_arrow(table: pd.DataFrame, vehicle: str, schema: pa.Schema) -> pa.Table:
     for f in schema:
         if f.name == "vehicle":
             columns.append(pa.repeat(pa.scalar(vehicle, pa.string()), n))
-        elif f.name in own.column_names:
-            col = own.column(f.name)
+        elif f.name in table.columns:
+            values = table[f.name].array
+            col = pa.array(values, from_pandas=True) if hasattr(values, "__arrow_array__") else (
+                pa.array(np.asarray(values), from_pandas=True))
             columns.append(col if col.type == f.type else col.cast(f.type))
         else:
             columns.append(pa.nulls(n, f.type))
@@ -116,8 +119,10 @@ def write_part(tables, path, schema: pa.Schema) -> bool:
     first = next(tables, None)
     if first is None:
         return False
+    # dictionary pages for the text columns only (vehicle, suspect): on the floats they cost time and save nothing
+    text = [f.name for f in schema if pa.types.is_string(f.type) or pa.types.is_large_string(f.type)]
     with atomic_path(path) as tmp:
-        with pq.ParquetWriter(tmp, schema) as writer:
+        with pq.ParquetWriter(tmp, schema, use_dictionary=text) as writer:
             writer.write_table(first)
             del first
             for table in tables:

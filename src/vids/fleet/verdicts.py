@@ -20,9 +20,12 @@ True
 
 from __future__ import annotations
 
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Sequence
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -72,9 +75,10 @@ def finish(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_ME
 
 def iter_verdicts(vehicles: Sequence[Prepared], method: str = DEFAULT_METHOD, threads: int | None = None):
     """The verdict tables of prepared vehicles, in order: one parallel kernel call for all of them,
-    then :func:`finish` one vehicle at a time (so a caller may write and drop each table before
-    the next is made).  The generator lets go of each vehicle once its table is made: a caller
-    that passes its only reference to the list frees each trace as it goes."""
+    then :func:`finish` on ``threads`` threads (numba's count by default), the tables handed out in order
+    with at most ``threads + 1`` made ahead (so a caller may write and drop each table as it comes).  The
+    generator lets go of each vehicle once it is handed to a thread: a caller that passes its only
+    reference to the list frees each trace as it goes."""
     vehicles = list(vehicles)
     if not vehicles:
         return
@@ -86,11 +90,26 @@ def iter_verdicts(vehicles: Sequence[Prepared], method: str = DEFAULT_METHOD, th
                             [v.mats for v in vehicles])
     out = run_fleet(state, samples, at, threads)
     del state, samples
-    for i in range(len(vehicles)):
-        v, vehicles[i] = vehicles[i], None
-        table = finish(v.model, v.trace, out[at[i]:at[i + 1]], method, v.rows)
-        del v
-        yield table
+    workers = numba.get_num_threads() if threads is None else max(1, int(threads))
+    if workers == 1 or len(vehicles) == 1:
+        for i in range(len(vehicles)):
+            v, vehicles[i] = vehicles[i], None
+            table = finish(v.model, v.trace, out[at[i]:at[i + 1]], method, v.rows)
+            del v
+            yield table
+        return
+    # the post-kernel tests of several vehicles at once: their compiled runs release the GIL (nogil), so
+    # the threads share the cores; at most workers + 1 tables are made ahead of the caller, in order
+    with ThreadPoolExecutor(workers, thread_name_prefix="vids-finish") as pool:
+        pending = deque()
+        for i in range(len(vehicles)):
+            v, vehicles[i] = vehicles[i], None
+            pending.append(pool.submit(finish, v.model, v.trace, out[at[i]:at[i + 1]], method, v.rows))
+            del v
+            if len(pending) > workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
 
 
 def run_prepared(vehicles: Sequence[Prepared], method: str = DEFAULT_METHOD,

@@ -132,7 +132,7 @@ def features_step(ring, head_count, bins, n_gears, throttle, brake, steer, speed
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def features_run(ring, head_count, bins, n_gears, samples, resets, phi, ok):
     """:func:`features_step` over rows ``(throttle, brake, steer, speed, gear)``; ``resets`` empty the ring."""
     for k in range(samples.shape[0]):

@@ -420,7 +420,7 @@ def _push_features(fs, featq, cmd, hist, z, complete):
     fs[F_FCOUNT] = min(fs[F_FCOUNT] + 1.0, float(lead))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def run(fs, P, acc, ring, theta, opt, featq, work, smat, sig, cfg, mats, samples, out):
     """:func:`step` over every row of ``samples`` (columns :data:`SAMPLE_COLUMNS`) into ``out``."""
     for k in range(samples.shape[0]):
