@@ -6,8 +6,9 @@ Measures (numba compilation excluded: a warm-up call first, later processes load
 * ``kernel``: the monitor kernel of 1, 10, 100, 1000 vehicles (50 s drives, 1000 samples
   each) run together by :func:`vids.fleet.kernel.run_fleet` (packing included), with 1 and
   with all threads, against a Python loop of :func:`vids.pipeline.kernel.run` over the same
-  vehicles one by one; then the whole verdicts of 100 vehicles, :func:`vids.fleet.detect_fleet`
-  against a loop of ``model.detect``;
+  vehicles one by one (``--repeats N``: and every one of N runs of the 1,000-vehicle call, 1 and all
+  threads); then the whole verdicts of 100 vehicles, :func:`vids.fleet.detect_fleet` against a loop of
+  ``model.detect``;
 * ``e2e``: ``VEHICLES`` Parquet traces of ``MINUTES`` min (copies of 20 distinct simulated
   drives: simulating 200 distinct 5-min drives would take 4 min here) through
 
@@ -63,7 +64,7 @@ def _best(fn, repeat: int) -> float:
     return best
 
 
-def bench_kernel(profile: str) -> None:
+def bench_kernel(profile: str, repeats: int = 0) -> None:
     import numba
 
     from vids.fleet import detect_fleet
@@ -96,6 +97,19 @@ def bench_kernel(profile: str) -> None:
         a, b, c = _best(loop, rep), _best(lambda: fleet(1), rep), _best(lambda: fleet(None), rep)
         rate = lambda s: f"{total / s / 1e6:.3g} M/s"  # noqa: E731
         print(f"| {n} | {rate(a)} | {rate(b)} | {rate(c)} | x{a / c:.2f} |")
+    if repeats:  # the machine's speed drifts: every run of the 1,000-vehicle call, not only the best
+        mine = [samples[i % len(samples)] for i in range(1000)]
+        flat, at = np.concatenate(mine), offsets([len(s) for s in mine])
+        runs = {1: [], None: []}
+        for _ in range(repeats):
+            for threads in runs:
+                state = FleetState.pack([model.new_state() for _ in mine], [cfg] * 1000, [mats] * 1000)
+                t0 = time.perf_counter()
+                run_fleet(state, flat, at, threads)
+                runs[threads].append(len(flat) / (time.perf_counter() - t0) / 1e6)
+        for threads, rates in runs.items():
+            print(f"1000 vehicles, {threads or cores} thread(s), {repeats} runs: "
+                  f"{', '.join(f'{r:.2f}' for r in rates)} M/s (median {np.median(rates):.2f})")
     traces = [pool[i % len(pool)] for i in range(100)]
     detect_fleet([(model, traces[0])])
     a = _best(lambda: [model.detect(tr) for tr in traces], 2)
@@ -218,12 +232,13 @@ def main() -> None:
     p.add_argument("--minutes", type=float, default=5.0)
     p.add_argument("--batch", type=int, default=50, help="batch of the Dask runs and the second in-process run")
     p.add_argument("--profile", default="robust", choices=["paper", "robust"])
+    p.add_argument("--repeats", type=int, default=0, help="kernel: also time the 1,000-vehicle call this many times")
     a = p.parse_args()
     if a.what == "_one":
         print(json.dumps(one(*a.args, batch=a.batch)))
         return
     if a.what in ("kernel", "all"):
-        bench_kernel(a.profile)
+        bench_kernel(a.profile, a.repeats)
     if a.what in ("e2e", "all"):
         bench_e2e(a.vehicles, a.minutes, a.profile, a.batch)
 
