@@ -35,7 +35,6 @@ from dataclasses import fields, replace
 import numpy as np
 import pandas as pd
 
-from vids.detect.blocked import WEAK
 from vids.detect.calibrate import calibrate
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
@@ -57,17 +56,10 @@ from vids.pipeline.profiles import DEFAULT_PROFILE, profile_settings
 from vids.pipeline.rate import decimate, decimation
 from vids.pipeline.readings import with_reading_tests
 from vids.pipeline.registry import METHODS
-from vids.pipeline.response import (TORQUE_COMMAND, ResponseConfig, calibrate_blocked, calibrate_response,
-                                    fit_response, torque_command)
+from vids.pipeline.response import ResponseConfig
+from vids.pipeline.responsetests import with_response_tests
 
 MIN_TRAIN_PAIRS = 200
-#: headroom of the lateral response test over its own calibration
-LATERAL_HEADROOM = 6.0
-#: headroom of the blocked-command test over its calibration on the training drives (then cross-fitted)
-BLOCKED_HEADROOM = 1.5
-#: and of its weak group: the model's errors look like a weaker actuator more often than like a blocked one, so
-#: its tail is the heavier (docs/results.md, "Round 12")
-WEAK_HEADROOM = 2.0
 #: training rows must vary at least this much (std of speed m/s, of accel m/s^2): a parked car
 #: gives thresholds ~0, so every later sample would alarm
 MIN_SPEED_STD, MIN_ACCEL_STD = 0.1, 0.01
@@ -354,53 +346,8 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         thresholds[method] = cal.threshold
         calibration[method] = cal.to_dict()
         kernel_runs[method] = runs  # the alarm tests calibrated on the same kernel runs (Page) take them
-    resp_cfg = groups["response"]
-    rng = np.random.default_rng([int(seed), 7])
-    clean = [tr for _, tr in loaded]
-    # without a brake channel the pedals do not say what the car should do: an unlogged brake reads as
-    # less acceleration than commanded and another pedal map (a drive mode) as more (docs/results.md,
-    # "Round 4"). With the motor torque logged, the model runs on what drives the car instead; else no test.
-    command = TORQUE_COMMAND if "brake" not in channels and torque_command(clean) else "pedals"
-    if resp_cfg.enabled and "brake" not in channels and command == "pedals":
-        say("command-response test: off (the training logs have neither a brake channel nor the motor torque)")
-    elif resp_cfg.enabled:
-        # the gear as a one-hot input only when asked for: a drive that combines a gear with a command the
-        # training drives never did (coasting in first gear) is then extrapolated with a confident scale,
-        # and each such stretch is a false alarm (docs/results.md, "Round 5")
-        use_gear = bool(settings.get("response_gear")) and all(
-            "gear" in tr.columns and np.isfinite(tr["gear"].to_numpy(dtype=float)).all() for _, tr in loaded)
-        try:
-            resp = fit_response(clean, dt, max_gap, resp_cfg, rng, use_gear, command=command)
-        except ValueError as exc:
-            raise InputError(f"cannot fit the command-response model: {exc}; give longer or more traces") from None
-        h, record = calibrate_response(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour, rng,
-                                       use_gear, one_sided="brake" not in channels)
-        calibration["ukf-mlp/response"] = record
-        model = replace(model, response=resp, response_config=resp_cfg, response_threshold=h,
-                        channels=model.channels + (("gear",) if use_gear else ()))
-        say(f"command-response test: {resp.n_in} inputs{' (with gear)' if use_gear else ''}"
-            f"{' (on the motor torque)' if command != 'pedals' else ''}, threshold h {h:.4g}")
-        if settings.get("blocked") and "brake" in channels:
-            hb, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
-                                        BLOCKED_HEADROOM)
-            calibration["ukf-mlp/blocked"] = rec
-            model = replace(model, blocked_threshold=hb)
-            say(f"blocked-command test: threshold {hb:.4g}")
-            if any(h[2] == WEAK for h in model.blocked_bank):
-                hw, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
-                                            WEAK_HEADROOM, weak=True)
-                calibration["ukf-mlp/weak"] = rec
-                model = replace(model, weak_threshold=hw)
-                say(f"its weak group (half the throttle or the brake): threshold {hw:.4g}")
-    if resp_cfg.enabled and settings.get("lateral") and "steer" in channels and "yaw_rate" in channels:
-        lat = fit_response(clean, dt, max_gap, resp_cfg, rng, False, "yaw_rate")
-        # the lateral model's tails are heavier (tyre nonlinearity in tight urban turns): more headroom
-        lat_cfg = replace(resp_cfg, headroom=max(resp_cfg.headroom, LATERAL_HEADROOM))
-        hl, rec = calibrate_response(lat, lat_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour, rng, False,
-                                     signal="yaw_rate")
-        calibration["ukf-mlp/lateral"] = rec
-        model = replace(model, lateral=lat, lateral_threshold=hl, response_config=resp_cfg)
-        say(f"lateral response test: threshold h {hl:.4g}")
+    model = with_response_tests(model, loaded, dt, max_gap, channels, groups["response"], det_cfg, settings,
+                                calibration, seed, say)
     model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say, kernel_runs)
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
