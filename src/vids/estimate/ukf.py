@@ -149,8 +149,8 @@ def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
     For ``h(x) = x`` the unscented measurement transform of points re-drawn from
     ``(x, P)`` is exact (the points' weighted mean and covariance are ``x`` and ``P``),
     so this equals :func:`ukf_update` to rounding (tests check both, and filterpy);
-    the fused monitor kernel uses it to save a Cholesky factorisation per sample.
-    ``joseph`` picks the covariance form (see :func:`finish_update`)."""
+    the monitor kernel runs it for the KF baseline (Joseph form) and where :func:`adjugate_update`
+    falls back.  ``joseph`` picks the covariance form (see :func:`finish_update`)."""
     n = STATE_DIM
     if _nothing_present(mask, y_out, S_out):
         return 0.0
@@ -165,8 +165,8 @@ def identity_update(x, P, z, mask, R, y_out, S_out, M, v, joseph):
     return finish_update(x, P, z, mask, zp, S, PxzT, y_out, S_out, M, v, R, joseph)
 
 
-#: the adjugate inverse is used while det S exceeds this fraction of the product of S's diagonal (a
-#: well-conditioned S: the identity-floored measurement noise keeps it so); below, the guarded Cholesky
+#: the adjugate inverse is used while det S exceeds this fraction of the product of S's diagonal (S = P + R
+#: with the measurement noise R on its diagonal is well conditioned in practice); below, the guarded Cholesky
 ADJUGATE_MIN_DET = 1e-9
 
 
@@ -176,7 +176,7 @@ def adjugate_update(x, P, z, mask, R, y_out, S_out, M, v):
 
     :math:`S^{-1} = \\operatorname{adj}(S)/\\det S`, :math:`K = P_{xz} S^{-1}`, :math:`x \\mathrel{+}= K y`,
     :math:`P \\mathrel{-}= K P_{xz}^T`; absent readings as in :func:`identity_update` (identity rows of
-    :math:`S`, zero columns of :math:`P_{xz}`).  Equal to it to rounding (a test checks 1e-12); where
+    :math:`S`, zero columns of :math:`P_{xz}`).  Equal to it to rounding (a property test); where
     :math:`\\det S \\le` :data:`ADJUGATE_MIN_DET` times the product of the diagonal (or is not finite) the
     guarded Cholesky form runs instead.  ``M``, ``v`` scratch as :func:`identity_update`'s."""
     if _nothing_present(mask, y_out, S_out):
