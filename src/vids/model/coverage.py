@@ -170,6 +170,8 @@ class GapStream:
 
     def __init__(self, ranges, hold: int):
         self._ranges = tuple(ranges)
+        # per range: (whether it is the throttle's, from, to), so a step reads no strings
+        self._checks = tuple((p == "throttle", float(lo), float(hi)) for p, lo, hi in self._ranges)
         self._hold = int(hold)
         self._since = 10 ** 12
 
@@ -178,6 +180,10 @@ class GapStream:
 
     def step(self, throttle: float, brake: float, speed: float) -> bool:
         v = abs(speed)
-        hit = any((throttle if p == "throttle" else brake) > PRESSED and lo <= v < hi for p, lo, hi in self._ranges)
+        hit = False
+        for is_throttle, lo, hi in self._checks:  # a loop, not any() over a generator: a third of the cost
+            if (throttle if is_throttle else brake) > PRESSED and lo <= v < hi:
+                hit = True
+                break
         self._since = 0 if hit else self._since + 1
         return self._since <= self._hold
