@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,6 +95,8 @@ class ModelSource:
 
 
 _CACHE: dict = {}
+#: the batch's traces are prepared on several threads: one loads a model while the others wait for it
+_CACHE_LOCK = threading.Lock()
 
 
 def _load_cached(path: str):
@@ -106,12 +109,13 @@ def _load_cached(path: str):
     except OSError as exc:
         raise ModelFileError(f"{path}: cannot read ({exc.strerror})") from None
     key = (path, st.st_mtime_ns, st.st_size)
-    model = _CACHE.get(key)
-    if model is None:
-        model = load_model(path)
-        if len(_CACHE) >= 4:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = model
+    with _CACHE_LOCK:
+        model = _CACHE.get(key)
+        if model is None:
+            model = load_model(path)
+            if len(_CACHE) >= 4:
+                _CACHE.pop(next(iter(_CACHE)))
+            _CACHE[key] = model
     return model
 
 

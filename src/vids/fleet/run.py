@@ -21,9 +21,11 @@ import contextlib
 import logging
 import os
 import re
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numba
 import numpy as np
 import pyarrow as pa
 
@@ -79,15 +81,26 @@ def run_batch(job: BatchJob) -> list[dict]:
     s = job.settings
     rows: dict[str, dict] = {}
     ready, kept = [], []
-    for v in job.vehicles:
+
+    def load(v: Vehicle):
+        """The vehicle prepared for the kernel, or the one-line error that stops it."""
         try:
             if not os.path.exists(v.trace):  # before the format check, which would blame the suffix
                 raise InputError("no such file or directory", file=v.trace)
             model = job.models.load(v.name)
-            ready.append(prepare(model, v.trace, method=s.method, threshold=s.threshold, adapt=s.adapt))
-            kept.append(v)
+            return prepare(model, v.trace, method=s.method, threshold=s.threshold, adapt=s.adapt)
         except (VidsError, OSError) as exc:
-            rows[v.name] = _row(v, error=_message(exc))
+            return _message(exc)
+
+    # the traces are read on the numba threads' count of threads (reading a file releases the GIL), in order
+    workers = job.threads if job.threads is not None else numba.get_num_threads()
+    with ThreadPoolExecutor(max(1, int(workers))) as pool:
+        for v, got in zip(job.vehicles, pool.map(load, job.vehicles)):
+            if isinstance(got, str):
+                rows[v.name] = _row(v, error=got)
+            else:
+                ready.append(got)
+                kept.append(v)
     part = part_name(job.index)
     verdicts = iter_verdicts(ready, s.method, job.threads)
     del ready  # the generator holds the batch now, and lets go of each trace once it is done
