@@ -232,7 +232,8 @@ def main() -> None:
     p.add_argument("--minutes", type=float, default=5.0)
     p.add_argument("--batch", type=int, default=50, help="batch of the Dask runs and the second in-process run")
     p.add_argument("--profile", default="robust", choices=["paper", "robust"])
-    p.add_argument("--repeats", type=int, default=0, help="kernel: also time the 1,000-vehicle call this many times")
+    p.add_argument("--repeats", type=int, default=0,
+                   help="kernel: also time the 1,000-vehicle call this many times")
     a = p.parse_args()
     if a.what == "_one":
         print(json.dumps(one(*a.args, batch=a.batch)))

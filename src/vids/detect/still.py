@@ -30,9 +30,9 @@ over the attack-free training drives (:math:`H` = :data:`HEADROOM`, :math:`z` = 
 the level).  Any sample that is not still (the car moves, the accelerator is pressed, the reading is missing)
 ends the still stretch; the next one starts afresh.
 
-*The implied speed.*  A zero speed reading also bounds the car's speed: below the wheel-speed sensor's floor.  So for as long as the reading stays exactly 0 --
-accelerator pressed or not: a launch the sensor has not seen yet is within the floor -- the accelerometer
-beyond the level integrates to the speed it implies,
+*The implied speed.*  A zero speed reading also bounds the car's speed: below the wheel-speed sensor's
+floor.  So for as long as the reading stays exactly 0 -- accelerator pressed or not: a launch the sensor has
+not seen yet is within the floor -- the accelerometer beyond the level integrates to the speed it implies,
 
 .. math::
     u_k = (1 - \Delta t / \tau)\, u_{k-1} + (a_k - \bar a)\, \Delta t, \qquad \text{alarm while } |u_k| > U,

@@ -91,13 +91,6 @@ def iter_verdicts(vehicles: Sequence[Prepared], method: str = DEFAULT_METHOD, th
     out = run_fleet(state, samples, at, threads)
     del state, samples
     workers = numba.get_num_threads() if threads is None else max(1, int(threads))
-    if workers == 1 or len(vehicles) == 1:
-        for i in range(len(vehicles)):
-            v, vehicles[i] = vehicles[i], None
-            table = finish(v.model, v.trace, out[at[i]:at[i + 1]], method, v.rows)
-            del v
-            yield table
-        return
     # the post-kernel tests of several vehicles at once: their compiled runs release the GIL (nogil), so
     # the threads share the cores; at most workers + 1 tables are made ahead of the caller, in order
     with ThreadPoolExecutor(workers, thread_name_prefix="vids-finish") as pool:

@@ -169,9 +169,8 @@ class GapStream:
     """:func:`gap_mask` sample by sample (the same rule: a test shows they agree)."""
 
     def __init__(self, ranges, hold: int):
-        self._ranges = tuple(ranges)
         # per range: (whether it is the throttle's, from, to), so a step reads no strings
-        self._checks = tuple((p == "throttle", float(lo), float(hi)) for p, lo, hi in self._ranges)
+        self._checks = tuple((p == "throttle", float(lo), float(hi)) for p, lo, hi in ranges)
         self._hold = int(hold)
         self._since = 10 ** 12
 

@@ -48,7 +48,7 @@ from vids.detect.calibrate import FALSE_ALARMS_PER_HOUR
 from vids.detect.seam import is_number as _is_number
 from vids.errors import ModelFileError, VidsError
 from vids.estimate.gating import GatingConfig
-from vids.estimate.sigma import MerwePoints
+from vids.estimate.sigma import STATE_DIM, MerwePoints
 from vids.model.adapt import AdaptConfig
 from vids.model.features import FEATURES, Normaliser, lead_steps
 from vids.model.mlp import n_params
@@ -373,7 +373,8 @@ def _build(src, header, arrays) -> Model:
     adapt = AdaptConfig(ad["enabled"], *(F.number(src, ad, k) for k in
                                          ("learning_rate", "s_rate", "grad_clip", "beta1", "beta2", "eps")))
     sp = header["sigma_points"]
-    points = MerwePoints(3, F.number(src, sp, "alpha", positive=True), F.number(src, sp, "beta"), F.number(src, sp, "kappa"))
+    points = MerwePoints(STATE_DIM, F.number(src, sp, "alpha", positive=True), F.number(src, sp, "beta"),
+                         F.number(src, sp, "kappa"))
     problem = settings_problem(window, adapt, points)
     if problem:
         F.fail(src, problem)

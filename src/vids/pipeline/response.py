@@ -240,8 +240,8 @@ class ResponseRunner:
         self.blocked_state[-1] = 1e9
 
     def run(self, samples: np.ndarray, resets: np.ndarray, pauses: np.ndarray | None = None) -> np.ndarray:
-        """``(n, 9)``: ``e, sigma, z, p, alarm, G, blocked alarm, G weak, weak alarm`` per row of ``(n, 6)`` samples; where
-        ``pauses`` the test abstains (:func:`vids.detect.response.response_step`)."""
+        """``(n, 9)``: ``e, sigma, z, p, alarm, G, blocked alarm, G weak, weak alarm`` per row of ``(n, 6)``
+        samples; where ``pauses`` the test abstains (:func:`vids.detect.response.response_step`)."""
         out = np.empty((len(samples), OUT_SIZE))
         pauses = np.zeros(len(samples), dtype=np.bool_) if pauses is None else pauses
         response_run(self.ring, self.head_count, self.state, self.phi, self.scratch, *self._fixed,
@@ -256,10 +256,11 @@ class ResponseRunner:
 
 
 def _statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
-                one_sided: bool = False, target: str = "accel", column: int = 3):
-    """Page statistic (``column`` 5: the blocked-command statistic) per attack-free segment after the
-    warm-up (threshold inf: no cap)."""
-    out = []
+                one_sided: bool = False, target: str = "accel", columns=(3,)):
+    """Per output column of the runner (3: the Page statistic; 5 and 7: the blocked-command bank's groups), its
+    values per attack-free segment after the warm-up (thresholds inf: no cap), from one run."""
+    out = [[] for _ in columns]
+    bank = any(c in (5, 7) for c in columns)
     warm = int(round(WARMUP_S / dt))
     for tr in traces:
         ok = usable_rows(tr)
@@ -269,19 +270,26 @@ def _statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float,
             if len(rows) <= warm + 1:
                 continue
             piece = tr.iloc[rows]
-            runner = ResponseRunner(model, config, np.inf, dt, one_sided, blocked=np.inf if column in (5, 7) else None)
+            runner = ResponseRunner(model, config, np.inf, dt, one_sided, blocked=np.inf if bank else None)
             res = runner.run(response_samples(piece, target, model.command), _resets(piece, dt, max_gap))
-            out.append(res[warm:, column])
+            for values, c in zip(out, columns):
+                values.append(res[warm:, c])
     return out
 
 
-def calibrate_blocked(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
-                      target: float, headroom: float, one_sided: bool = False, weak: bool = False) -> tuple[float, dict]:
-    """The blocked-command test's threshold (:mod:`vids.detect.blocked`; ``weak``: its weak group's): the
-    false-alarms-per-hour rule on the attack-free ``traces``, times ``headroom`` (the cross-fitted calibration
+def bank_statistics(model: ResponseModel, config: ResponseConfig, traces, dt: float, max_gap: float,
+                    one_sided: bool = False) -> tuple[list, list]:
+    """The blocked-command bank's two statistics, the blocked group's and the weak group's
+    (:mod:`vids.detect.blocked`), per attack-free segment of ``traces``: the input of :func:`calibrate_blocked`."""
+    blocked, weak = _statistics(model, config, traces, dt, max_gap, one_sided, columns=(5, 7))
+    return blocked, weak
+
+
+def calibrate_blocked(pieces, dt: float, target: float, headroom: float) -> tuple[float, dict]:
+    """A threshold of the blocked-command bank (one group's ``pieces`` of :func:`bank_statistics`): the
+    false-alarms-per-hour rule on the attack-free drives, times ``headroom`` (the cross-fitted calibration
     may raise it), and never below :func:`lorden_threshold`."""
-    own = calibrate_false_alarms_per_hour(
-        _statistics(model, config, traces, dt, max_gap, one_sided, column=7 if weak else 5), dt, target)
+    own = calibrate_false_alarms_per_hour(pieces, dt, target)
     floor = lorden_threshold(dt, target)
     h = max(headroom * own.threshold, floor)
     return float(h), {"own": own.to_dict(), "headroom": headroom, "floor": floor, "threshold": float(h)}
@@ -321,8 +329,8 @@ def calibrate_response(model: ResponseModel, config: ResponseConfig, traces, dt:
                        target: float, rng: np.random.Generator, use_gear: bool,
                        one_sided: bool = False, signal: str = "accel") -> tuple[float, dict]:
     """Threshold ``h`` and the calibration record (module docstring), never below :func:`response_floor`."""
-    own = calibrate_false_alarms_per_hour(_statistics(model, config, traces, dt, max_gap, one_sided, signal), dt,
-                                          target)
+    [pieces] = _statistics(model, config, traces, dt, max_gap, one_sided, signal)
+    own = calibrate_false_alarms_per_hour(pieces, dt, target)
     floor = response_floor(dt, target, config.drift)
     h = max(config.headroom * own.threshold, floor)
     record = {"own": own.to_dict(), "headroom": config.headroom, "floor": floor}
@@ -338,7 +346,7 @@ def calibrate_response(model: ResponseModel, config: ResponseConfig, traces, dt:
             except ValueError:
                 held = []
                 break
-            held += _statistics(fold, config, [p[test_on] for p in halves], dt, max_gap, one_sided, signal)
+            held += _statistics(fold, config, [p[test_on] for p in halves], dt, max_gap, one_sided, signal)[0]
         if held:
             cross = calibrate_false_alarms_per_hour(held, dt, target)
             record["cross_fit"] = cross.to_dict()

@@ -15,7 +15,8 @@ import numpy as np
 
 from vids.detect.blocked import WEAK
 from vids.errors import InputError
-from vids.pipeline.response import TORQUE_COMMAND, calibrate_blocked, calibrate_response, fit_response, torque_command
+from vids.pipeline.response import (TORQUE_COMMAND, bank_statistics, calibrate_blocked, calibrate_response,
+                                    fit_response, torque_command)
 
 #: headroom of the lateral response test over its own calibration
 LATERAL_HEADROOM = 6.0
@@ -58,14 +59,13 @@ def with_response_tests(model, loaded, dt: float, max_gap: float, channels, resp
         say(f"command-response test: {resp.n_in} inputs{' (with gear)' if use_gear else ''}"
             f"{' (on the motor torque)' if command != 'pedals' else ''}, threshold h {h:.4g}")
         if settings.get("blocked") and "brake" in channels:
-            hb, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
-                                        BLOCKED_HEADROOM)
+            blocked, weak = bank_statistics(resp, resp_cfg, clean, dt, max_gap)
+            hb, rec = calibrate_blocked(blocked, dt, det_cfg.false_alarms_per_hour, BLOCKED_HEADROOM)
             calibration["ukf-mlp/blocked"] = rec
             model = replace(model, blocked_threshold=hb)
             say(f"blocked-command test: threshold {hb:.4g}")
-            if any(h[2] == WEAK for h in model.blocked_bank):
-                hw, rec = calibrate_blocked(resp, resp_cfg, clean, dt, max_gap, det_cfg.false_alarms_per_hour,
-                                            WEAK_HEADROOM, weak=True)
+            if any(hyp[2] == WEAK for hyp in model.blocked_bank):
+                hw, rec = calibrate_blocked(weak, dt, det_cfg.false_alarms_per_hour, WEAK_HEADROOM)
                 calibration["ukf-mlp/weak"] = rec
                 model = replace(model, weak_threshold=hw)
                 say(f"its weak group (half the throttle or the brake): threshold {hw:.4g}")
