@@ -8,7 +8,8 @@ is tuned to them): a small petrol city car (1.15 t, 5-speed automatic, slow engi
 rear-drive sports saloon (1.65 t, 500 N m, 8-speed automatic, quick shifts), a large electric
 car (2.1 t, 220 kW, strong one-pedal regeneration), and, added in round 6, a diesel compact with a
 7-speed dual-clutch box, a 2.4 t pickup with a 10-speed automatic and noisy sensors, and a small
-electric car with weak regeneration, each with its own sensor noise.
+electric car with weak regeneration, each with its own sensor noise.  ``--vehicles drawn:0,drawn:1``
+runs cars drawn at random (:mod:`vids.simulate.draw`): a new draw is a car no setting has seen.
 
 Per vehicle: the default detector (``vids.train`` with no options) is trained on four 450 s drives
 (urban, suburban, highway, mixed), run on four 900 s attack-free drives (1 h: false alarms per
@@ -30,7 +31,7 @@ import time
 import numpy as np
 
 from vids.simulate.params import SensorParams, VehicleParams
-from vids.simulate.vehicles import VEHICLES, Vehicle, electric_torque_curve
+from vids.simulate.vehicles import VEHICLES, Vehicle, electric_torque_curve, get_vehicle
 
 _CITY = VehicleParams(
     mass=1150.0, yaw_inertia=1700.0, cg_to_front=1.00, cg_to_rear=1.45, cg_height=0.52,
@@ -124,7 +125,8 @@ def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 45
     from vids.report.vehicles import FAMILIES, score
     from vids.simulate import sensor_sigmas, simulate
 
-    sig = sensor_sigmas(VEHICLES[name].sensors)
+    entry = get_vehicle(name)
+    sig = sensor_sigmas(entry.sensors)
     t0 = time.perf_counter()
     model = train([simulate(p, train_s, 1000 + i, vehicle=name, rate_hz=rate_hz) for i, p in enumerate(PRESETS)],
                   seed=0)
@@ -134,7 +136,7 @@ def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 45
     tests = sorted({c for v in verdicts for c in v.columns if c.endswith("_alarm")})
     by_test = {c[:-6]: sum(int((np.diff(np.r_[0, v[c].to_numpy() != 0].astype(int)) == 1).sum())
                            for v in verdicts if c in v) for c in tests}
-    out = {"description": VEHICLES[name].description, "false_alarms": normal["false_alarms"],
+    out = {"description": entry.description, "false_alarms": normal["false_alarms"],
            "hours": normal["hours"], "false_alarms_per_hour": normal["false_alarms"] / normal["hours"],
            "alarm_runs_by_test": by_test, "attacks": {}}
     say(f"{name}: {normal['false_alarms']} false alarms in {normal['hours']:.2f} h of attack-free driving "
@@ -160,18 +162,20 @@ def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 45
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", default=",".join(HELD_OUT),
-                    help="comma-separated, from " + ", ".join(HELD_OUT) + " (catalogue cars also accepted)")
+                    help="comma-separated, from " + ", ".join(HELD_OUT) + " (catalogue cars and drawn:N also accepted)")
     ap.add_argument("-o", "--output", default=None, help="write the results as JSON here")
     ap.add_argument("--rate", type=float, default=20.0, help="sample rate of every drive, Hz (default 20)")
     ap.add_argument("--train-seconds", type=float, default=450.0,
                     help="length of each of the four training drives (default 450 s: 30 min in all)")
     args = ap.parse_args()
     names = [v for v in args.vehicles.split(",") if v]
-    unknown = [v for v in names if v not in HELD_OUT and v not in VEHICLES]
+    unknown = [v for v in names if v not in HELD_OUT and v not in VEHICLES and not v.startswith("drawn:")]
     if unknown:
         raise SystemExit(f"heldout_vehicles.py: unknown vehicle(s) {', '.join(unknown)}; choose from "
                          f"{', '.join(HELD_OUT)} (or the catalogue's {', '.join(VEHICLES)}, for the same protocol)")
     VEHICLES.update({n: HELD_OUT[n] for n in names if n in HELD_OUT})  # this process only
+    for n in names:
+        get_vehicle(n)  # a malformed drawn:N fails before any work
     results = {n: run_vehicle(n, rate_hz=args.rate, train_s=args.train_seconds) for n in names}
     if args.output:
         with open(args.output, "w") as fh:

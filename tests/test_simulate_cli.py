@@ -72,5 +72,5 @@ def test_vehicle_option_and_list_vehicles(tmp_path, capsys):
 def test_unknown_vehicle_exits_2_naming_the_choices(tmp_path, capsys):
     assert main(["simulate", "-o", str(tmp_path / "x.csv"), "--vehicle", "bus"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "unknown vehicle 'bus' (choose from sedan, van, ev, towing)" in err
+    assert err.count("\n") == 1 and "unknown vehicle 'bus' (choose from sedan, van, ev, towing, or drawn:N)" in err
     assert not (tmp_path / "x.csv").exists()

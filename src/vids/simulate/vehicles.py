@@ -24,7 +24,7 @@ True
 >>> resolve_vehicle("bus")
 Traceback (most recent call last):
 ...
-vids.errors.SpecError: unknown vehicle 'bus' (choose from sedan, van, ev, towing)
+vids.errors.SpecError: unknown vehicle 'bus' (choose from sedan, van, ev, towing, or drawn:N)
 """
 
 from __future__ import annotations
@@ -132,9 +132,16 @@ DEFAULT_VEHICLE = "sedan"
 
 
 def get_vehicle(name: str) -> Vehicle:
-    """The catalogue entry ``name`` (a :class:`vids.errors.SpecError` naming the choices if unknown)."""
+    """The catalogue entry ``name``, or the drawn car ``drawn:N`` (:mod:`vids.simulate.draw`).
+
+    An unknown name is a :class:`vids.errors.SpecError` naming the choices.
+    """
+    if isinstance(name, str) and name.startswith("drawn:") and name not in VEHICLES:
+        from vids.simulate.draw import drawn_vehicle
+
+        return drawn_vehicle(name)
     if not isinstance(name, str) or name not in VEHICLES:
-        raise SpecError(f"unknown vehicle {name!r} (choose from {', '.join(VEHICLES)})")
+        raise SpecError(f"unknown vehicle {name!r} (choose from {', '.join(VEHICLES)}, or drawn:N)")
     return VEHICLES[name]
 
 
