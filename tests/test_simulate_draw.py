@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from vids.cli import main
 from vids.errors import SpecError
 from vids.simulate import run_plant, simulate
-from vids.simulate.draw import draw_vehicle, drawn_vehicle
+from vids.simulate.draw import IDLE_RPM, draw_vehicle, drawn_vehicle
 from vids.simulate.params import pack_vehicle
 from vids.simulate.vehicles import get_vehicle, resolve_vehicle
 from vids.trace import read_trace
@@ -35,7 +35,7 @@ def test_every_draw_is_a_valid_car_whose_shifts_do_not_hunt(seed):
     step = float(np.max(ratios[:-1] / ratios[1:]))
     for up, down in zip(car.upshift_rpm, car.downshift_rpm):  # after an upshift the engine stays above the downshift
         assert up / step > 1.2 * down
-    assert car.upshift_rpm[1] < car.redline_rpm
+    assert car.upshift_rpm[1] < car.redline_rpm and car.downshift_rpm[0] >= IDLE_RPM + 100  # never below idle
 
 
 def test_the_same_seed_gives_the_same_car_and_others_differ():

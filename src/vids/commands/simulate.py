@@ -12,7 +12,8 @@ DESCRIPTION = """\
 Simulate a drive of a car (nonlinear powertrain and tyres, a human-like driver,
 noisy 20 Hz sensors) and write its trace as CSV or Parquet (by extension).
 --vehicle NAME picks the car from the simulator's catalogue (--list-vehicles lists
-it: the default sedan, a van, a one-pedal electric car, a car towing a trailer).
+it: the default sedan, a van, a one-pedal electric car, a car towing a trailer), or
+drawn:N, a plausible car drawn at random with seed N.
 Attacks: --attack 'dos-actuator:throttle+brake@20s,period=2s,duty=0.5[,end=80s]'
 (targets throttle, brake, steer), 'dos-sensor:speed+accel@20s,...' (targets speed,
 yaw_rate, accel), or a TOML file of [[attack]] tables (kind, targets, start,
@@ -31,7 +32,7 @@ def register(subparsers, name: str) -> None:
                    help="an attack spec or a TOML file of attacks; repeatable")
     p.add_argument("--rate", type=float, default=20.0, metavar="HZ", help="sample rate (default: 20)")
     p.add_argument("--vehicle", default="sedan", metavar="NAME",
-                   help="the simulated car, a name of --list-vehicles (default: sedan)")
+                   help="the simulated car: a name of --list-vehicles or drawn:N (default: sedan)")
     p.add_argument("--list-scenarios", action="store_true", help="list the driving presets and exit")
     p.add_argument("--list-vehicles", action="store_true", help="list the simulated vehicles and exit")
     p.set_defaults(func=run)

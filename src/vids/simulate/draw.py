@@ -13,7 +13,8 @@ so a benchmark or a user can ask the question a fleet asks of a car nobody has s
   that ``max_n T(n) omega(n)`` is that power;
 * gears spread geometrically between a first ratio of 2.8-4.8 and a top ratio of 0.6-1.0,
   the final drive set for 1,900-3,000 rpm at 36 m/s in top; shift points kept a margin
-  apart so that no shift is followed by the opposite one at the same speed;
+  apart so that no shift is followed by the opposite one at the same speed, and a coasting
+  engine shifted down above its idle;
 * actuator lags, tyres and sensor noise each in the span of the catalogue and beyond it
   (noisier sensors than any catalogue car are allowed).
 
@@ -41,6 +42,8 @@ from vids.simulate.params import SensorParams, VehicleParams
 from vids.simulate.vehicles import Vehicle, electric_torque_curve
 
 PREFIX = "drawn:"
+#: the lowest engine speed of every drawn torque curve, rpm
+IDLE_RPM = 800.0
 #: the speed at which the top gear's engine speed is set (130 km/h)
 _CRUISE = 36.0
 
@@ -63,9 +66,9 @@ def _engine_curve(rng: np.random.Generator, power: float, diesel: bool) -> tuple
         redline = _uniform(rng, 5800.0, 7200.0)
         start, width, idle, top = _uniform(rng, 2000, 4000), _uniform(rng, 800, 2500), _uniform(rng, 0.45, 0.62), 0.75
     end = min(start + width, redline - 800.0)
-    rpm = np.array([800.0, 1000.0, start, end, redline, redline + 300.0])
+    rpm = np.array([IDLE_RPM, 1000.0, start, end, redline, redline + 300.0])
     shape = np.array([idle, idle + 0.1 * (1 - idle), 1.0, 1.0, top, 0.0])
-    grid = np.linspace(800.0, redline + 300.0, 12)
+    grid = np.linspace(IDLE_RPM, redline + 300.0, 12)
     frac = np.interp(grid, rpm, shape)
     peak = power / float(np.max(frac * grid * 2.0 * math.pi / 60.0))
     return tuple(float(round(n)) for n in grid), tuple(float(round(peak * f, 1)) for f in frac), float(round(redline))
@@ -80,11 +83,15 @@ def _gears(rng: np.random.Generator, count: int) -> tuple[float, ...]:
 
 
 def _shift_points(rng: np.random.Generator, gears: tuple[float, ...], redline: float) -> tuple[tuple, tuple]:
-    """Up- and downshift engine speeds (closed, full throttle) with a margin past each ratio step."""
-    up = (_uniform(rng, 0.27, 0.34) * redline, _uniform(rng, 0.86, 0.93) * redline)
+    """Up- and downshift engine speeds (closed, full throttle) with a margin past each ratio step.
+
+    A coasting engine is shifted down above its idle (``IDLE_RPM`` and a margin), and shifted up only where
+    the next gear keeps it 25 % above that, as a gearbox's controller does.
+    """
     step = max(a / b for a, b in zip(gears, gears[1:]))
-    down = (min(_uniform(rng, 0.14, 0.19) * redline, 0.8 * up[0] / step),
-            min(_uniform(rng, 0.33, 0.42) * redline, 0.8 * up[1] / step))
+    down_closed = max(_uniform(rng, 0.15, 0.19) * redline, IDLE_RPM + _uniform(rng, 100.0, 300.0))
+    up = (max(_uniform(rng, 0.27, 0.34) * redline, 1.25 * step * down_closed), _uniform(rng, 0.86, 0.93) * redline)
+    down = (down_closed, min(_uniform(rng, 0.33, 0.42) * redline, 0.8 * up[1] / step))
     return tuple(float(round(u)) for u in up), tuple(float(round(d)) for d in down)
 
 
