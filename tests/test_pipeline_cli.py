@@ -34,6 +34,7 @@ def test_train_then_detect(files, capsys):
     assert "thresholds t1" in out and "epoch" in out and "ukf-mlp" in out and "kf-physics" in out
     assert out.startswith("profile paper:") and "0.01 per sample" in out
     assert "training on" in err
+    assert "vids train: warning: only" in err and "calibrated for 0.01 per sample" in err  # minutes of driving, not an hour
     for method in ("ukf-mlp", "kf-physics"):
         verdicts = d / f"v-{method}.csv"
         assert main(["detect", "--model", model, attacked, "-o", str(verdicts), "--method", method]) == 0
@@ -83,3 +84,13 @@ def test_train_profile_robust(files, capsys, tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["train", *paths, "-o", str(out_model), "--profile", "fast"])
     assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
+
+
+def test_training_advice_by_minutes_of_driving():
+    from vids.commands.train import GOOD_MINUTES, MIN_MINUTES, training_advice
+
+    hourly = "1 false alarm(s)/h"
+    assert training_advice(MIN_MINUTES - 1, hourly).startswith("warning: only 29.0 min")
+    assert "calibrated for 1 false alarm(s)/h" in training_advice(5.0, hourly)
+    assert training_advice(MIN_MINUTES, hourly).startswith("note: 30.0 min") and "Round 14" in training_advice(45.0, hourly)
+    assert training_advice(GOOD_MINUTES, hourly) is None and training_advice(600.0, "0.01 per sample") is None

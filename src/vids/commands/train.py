@@ -30,8 +30,8 @@ def register(subparsers, name: str) -> None:
                     "model and the physics baseline on the attack-free rows of TRACE... (rows with attack == 1 "
                     "are left out), calibrate every test's threshold on the attack-free data (robust profile: "
                     "cross-fitted, i.e. also checked on folds the fold model did not see), and write MODEL. "
-                    "Give at least 30 min of varied attack-free driving: the 1-per-hour target needs the rare "
-                    "excursions of normal driving.")
+                    "Give at least 30 min of varied attack-free driving, better an hour: the 1-per-hour target "
+                    "needs the rare excursions of normal driving.")
     p.add_argument("traces", nargs="+", metavar="TRACE", help="training traces (CSV or Parquet)")
     p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (e.g. model.vids)")
     p.add_argument("--profile", default="robust", choices=["robust", "paper"],
@@ -67,6 +67,31 @@ def register(subparsers, name: str) -> None:
 
 #: attack-free training driving below which `vids train` warns (minutes)
 MIN_MINUTES = 30.0
+#: ... and below which it notes that more would help: on eight drawn cars, 1 h instead of 30 min found
+#: 90.0 % of the actuator DoS pulses instead of 86.5 %, with 1 false alarm in 8 h instead of 2
+#: (docs/results.md, "Round 14")
+GOOD_MINUTES = 60.0
+
+
+def training_advice(minutes: float, target: str) -> str | None:
+    """What ``vids train`` says of ``minutes`` of usable attack-free driving, calibrated for ``target``
+    (``"1 false alarm(s)/h"``, ``"0.01 per sample"``): a warning below
+    :data:`MIN_MINUTES`, a note below :data:`GOOD_MINUTES`, nothing from there on.
+
+    >>> training_advice(75.0, "1 false alarm(s)/h") is None
+    True
+    >>> training_advice(40.0, "1 false alarm(s)/h").startswith("note: 40.0 min")
+    True
+    """
+    if minutes < MIN_MINUTES:
+        return (f"warning: only {minutes:.1f} min of usable attack-free driving; the thresholds are calibrated "
+                f"for {target} but so little data under-samples the rare excursions of normal driving (one 10-min "
+                f"drive gave 12-36 per hour on new drives); give at least {MIN_MINUTES:.0f} min of varied driving")
+    if minutes < GOOD_MINUTES:
+        return (f"note: {minutes:.1f} min of usable attack-free driving; on new cars {GOOD_MINUTES:.0f} min or more "
+                f"gave thresholds closer to what new drives hold, more blocked-pedal attacks found and fewer "
+                f"false alarms (docs/results.md, \"Round 14\")")
+    return None
 #: above this sample rate `vids train` warns when the detector runs at the traces' own rate (``native_max_hz``
 #: turned off): its per-sample settings were measured at 10-20 Hz and lose detections and gain false alarms
 #: at 50 Hz (docs/results.md, "Round 10")
@@ -89,11 +114,12 @@ def run(args: argparse.Namespace) -> int:
     model.save(args.output)
     tr = model.training
     minutes = (tr["samples"] + tr["validation_samples"]) * model.sample_interval / 60.0
-    if minutes < MIN_MINUTES:
-        print(f"vids train: warning: only {minutes:.1f} min of usable attack-free driving; the thresholds are "
-              f"calibrated for {model.detector.false_alarms_per_hour:g} false alarm(s) per hour but so little "
-              f"data under-samples the rare excursions of normal driving (one 10-min drive gave 12-36 per hour "
-              f"on new drives); give at least {MIN_MINUTES:.0f} min of varied driving", file=sys.stderr)
+    d = model.detector
+    target = (f"{d.false_alarm_rate:g} per sample" if d.false_alarm_rate is not None
+              else f"{d.false_alarms_per_hour:g} false alarm(s)/h")
+    advice = training_advice(minutes, target)
+    if advice:
+        print(f"vids train: {advice}", file=sys.stderr)
     for line in tr.get("coverage", {}).get("gaps", []):  # where the models extrapolate (vids.model.coverage)
         print(f"vids train: warning: {line}", file=sys.stderr)
     if model.profile == "robust" and model.sample_rate > MAX_TESTED_RATE_HZ * 1.01:
@@ -105,9 +131,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"vids train: the traces are sampled at {model.input_rate:.4g} Hz; the detector runs on "
               f"one sample in {model.decimation} ({model.sample_rate:.4g} Hz), the rate its settings were "
               "measured at (docs/results.md, \"Round 12\")", file=sys.stderr)
-    d = model.detector
-    target = (f"{d.false_alarm_rate:g} per sample" if d.false_alarm_rate is not None
-              else f"{d.false_alarms_per_hour:g} false alarm(s)/h")
     print(f"profile {model.profile}: trained on {tr['samples']} samples; MLP {'stopped early' if tr['stopped_early'] else 'ran to the cap'} "
           f"at epoch {tr['epochs_run']} (best {tr['best_epoch']}); thresholds t1: "
           + ", ".join(f"{m} {model.threshold(m):.4g}" for m in model.methods)
