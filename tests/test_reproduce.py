@@ -14,7 +14,7 @@ TINY = Protocol(train_duration=90.0, presets=("urban", "highway"), test_seeds=(1
                 normal_seeds=(500,), normal_duration=60.0,
                 vehicles=VehicleProtocol(train_duration=200.0, test_seeds=(1,), test_duration=45.0,
                                          normal_duration=60.0, presets=("urban",), families=("dos-speed",),
-                                         vehicles=("ev",)))
+                                         vehicles=("drawn:3",)))  # a drawn car, as --vehicles drawn:3
 
 
 def _strip_timing(obj):
@@ -34,7 +34,7 @@ def tiny_results():
 
 def test_results_cover_every_attack_and_variant(tiny_results):
     assert set(tiny_results["attacks"]) == set(ATTACKS)
-    ev = tiny_results["vehicles"]["ev"]
+    ev = tiny_results["vehicles"]["drawn:3"]
     assert set(ev["attacks"]) == {"dos-speed"} and ev["attacks"]["dos-speed"]["vids"]["observable"] > 0
     for block in tiny_results["attacks"].values():
         assert set(block["variants"]) == set(VARIANTS)
@@ -67,3 +67,12 @@ def test_cli_quick_writes_tables_json_and_figures(tmp_path, capsys):
             png = out / f"{fig}_{name}.png"
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(results["figures"]) == 3 * len(ATTACKS)
+
+
+def test_cli_refuses_an_unknown_vehicle_before_any_work(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["reproduce", "--quick", "--vehicles", "van,bus", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown vehicle 'bus'" in err and not out.exists()
+    assert main(["reproduce", "--quick", "--vehicles", " , ", "-o", str(out)]) == 2
+    assert "at least one vehicle" in capsys.readouterr().err and not out.exists()

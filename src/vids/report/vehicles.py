@@ -52,7 +52,7 @@ class VehicleProtocol:
     normal_seeds: tuple[int, ...] = (600,)
     presets: tuple[str, ...] = ("urban", "suburban", "highway", "mixed")
     families: tuple[str, ...] = tuple(FAMILIES)
-    #: which vehicles of the catalogue (None: all)
+    #: which vehicles, in order: catalogue names or drawn cars (``drawn:N``); None: the whole catalogue
     vehicles: tuple[str, ...] | None = None
 
 
@@ -105,12 +105,11 @@ def run_vehicles(protocol: VehicleProtocol = VEHICLE_FULL, say=lambda msg: None,
     from vids.attack import parse_attacks
     from vids.pipeline import train
     from vids.simulate import sensor_sigmas, simulate
-    from vids.simulate.vehicles import VEHICLES
+    from vids.simulate.vehicles import VEHICLES, get_vehicle
 
     out: dict = {}
-    for name, entry in VEHICLES.items():
-        if protocol.vehicles is not None and name not in protocol.vehicles:
-            continue
+    for name in protocol.vehicles if protocol.vehicles is not None else tuple(VEHICLES):
+        entry = get_vehicle(name)  # a catalogue name or a drawn car (drawn:N)
         sig = sensor_sigmas(entry.sensors)
         train_tr = [simulate(p, protocol.train_duration, 1000 + i, vehicle=name) for i, p in enumerate(protocol.presets)]
         models = {"default": train(train_tr, seed=seed), "paper": train(train_tr, seed=seed, profile="paper")}
