@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from vids.errors import SpecError
 from vids.simulate.params import SensorParams, VehicleParams
 from vids.simulate.vehicles import VEHICLES, Vehicle, electric_torque_curve, get_vehicle
 
@@ -175,7 +176,10 @@ def main() -> None:
                          f"{', '.join(HELD_OUT)} (or the catalogue's {', '.join(VEHICLES)}, for the same protocol)")
     VEHICLES.update({n: HELD_OUT[n] for n in names if n in HELD_OUT})  # this process only
     for n in names:
-        get_vehicle(n)  # a malformed drawn:N fails before any work
+        try:
+            get_vehicle(n)  # a malformed drawn:N fails before any work
+        except SpecError as err:
+            raise SystemExit(f"heldout_vehicles.py: {err}") from None
     results = {n: run_vehicle(n, rate_hz=args.rate, train_s=args.train_seconds) for n in names}
     if args.output:
         with open(args.output, "w") as fh:
