@@ -67,8 +67,8 @@ def register(subparsers, name: str) -> None:
 
 #: attack-free training driving below which `vids train` warns (minutes)
 MIN_MINUTES = 30.0
-#: ... and below which it notes that more would help: on eight drawn cars, 1 h instead of 30 min found
-#: 90.0 % of the actuator DoS pulses instead of 86.5 %, with 1 false alarm in 8 h instead of 2
+#: ... and below which it notes that more would help: on sixteen drawn cars, 1 h instead of 30 min gave
+#: 2 false alarms in 16 h instead of 5, and 89.0 % of the actuator DoS pulses instead of 87.3 %
 #: (docs/results.md, "Round 14")
 GOOD_MINUTES = 60.0
 
@@ -89,9 +89,11 @@ def training_advice(minutes: float, target: str) -> str | None:
                 f"drive gave 12-36 per hour on new drives); give at least {MIN_MINUTES:.0f} min of varied driving")
     if minutes < GOOD_MINUTES:
         return (f"note: {minutes:.1f} min of usable attack-free driving; on new cars {GOOD_MINUTES:.0f} min or more "
-                f"gave thresholds closer to what new drives hold, more blocked-pedal attacks found and fewer "
-                f"false alarms (docs/results.md, \"Round 14\")")
+                f"gave fewer false alarms on new drives and found more blocked-pedal attacks "
+                f"(docs/results.md, \"Round 14\")")
     return None
+
+
 #: above this sample rate `vids train` warns when the detector runs at the traces' own rate (``native_max_hz``
 #: turned off): its per-sample settings were measured at 10-20 Hz and lose detections and gain false alarms
 #: at 50 Hz (docs/results.md, "Round 10")
