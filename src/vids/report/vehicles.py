@@ -154,15 +154,19 @@ def _cell(b: dict | None) -> str:
 
 
 def vehicles_markdown(results: dict) -> str:
-    """Per-vehicle tables for results.md."""
-    lines = ["## Every vehicle of the catalogue, every attack family (default detector)", "",
+    """Per-vehicle tables for results.md; a vehicle outside the catalogue (``drawn:N``) is described."""
+    from vids.simulate.vehicles import VEHICLES, get_vehicle
+
+    which = "Every vehicle of the catalogue" if set(results) <= set(VEHICLES) else "The vehicles asked for"
+    lines = [f"## {which}, every attack family (default detector)", "",
              "Cells: observable pulses or windows detected / observable, median delay, per-sample F1 at the "
              "calibrated thresholds over the oracle's, isolation (alarmed attacked samples whose `suspect` names "
              "an attacked channel).", ""]
     for name, res in results.items():
         n = res["normal"]
         fah = "n/a" if n["false_alarms_per_hour"] is None else f"{n['false_alarms_per_hour']:.2f}"
-        lines += [f"### {name}", "", f"False alarms: {n['false_alarms']} in {n['hours']:.2f} h of attack-free "
+        lines += [f"### {name}", ""] + ([f"A {get_vehicle(name).description}.", ""] if name not in VEHICLES else [])
+        lines += [f"False alarms: {n['false_alarms']} in {n['hours']:.2f} h of attack-free "
                   f"driving ({fah} per hour).", "", "| attack | vids (default) | paper profile | KF baseline |",
                   "|---|---|---|---|"]
         for fam, block in res["attacks"].items():
