@@ -25,7 +25,8 @@ def test_every_draw_is_a_valid_car_whose_shifts_do_not_hunt(seed):
     car, sensors, description = draw_vehicle(np.random.default_rng(seed))
     pack_vehicle(car)  # the plant accepts it
     assert 1000 <= car.mass <= 2600 and car.cornering_rear > car.cornering_front  # an understeering car
-    assert 8.0 <= car.brake_force_max / car.mass <= 10.1 and car.yaw_inertia > car.mass
+    # braking force 8-10 m/s^2 times the mass, rounded to 100 N
+    assert 7.95 <= car.brake_force_max / car.mass <= 10.05 and car.yaw_inertia > car.mass
     assert min(sensors.speed_sigma, sensors.accel_sigma, sensors.yaw_rate_sigma) > 0 and "\n" not in description
     if car.electric:
         assert len(car.gear_ratios) == 1 and car.final_drive == 1.0 and 0.0 <= car.regen_pedal <= 0.22
