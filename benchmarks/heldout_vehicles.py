@@ -19,7 +19,7 @@ median delay, per-sample F1 over the oracle's, isolation).  About 20 s per vehic
 machine when it is quiet, 70 s when it is loaded.
 
 Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport] [--rate 10]
-[--train-seconds 225]``.
+[--train-seconds 225] [--markdown]``; ``--from-json results.json`` prints the table of an earlier run.
 """
 
 from __future__ import annotations
@@ -160,6 +160,34 @@ def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 45
     return out
 
 
+#: the families of the markdown table's columns (the others are summed in its last column)
+TABLE_FAMILIES = ("dos-actuator", "dos-accel", "dos-speed", "scale-throttle", "delay-speed+accel", "replay-all")
+
+
+def markdown(results: dict) -> str:
+    """A results table as in docs/results.md: per car its false alarms and the windows or pulses detected of
+    :data:`TABLE_FAMILIES`, every other family summed, and the totals."""
+    rest = [f for f in next(iter(results.values()))["attacks"] if f not in TABLE_FAMILIES]
+    head = ["car", "false alarms", *TABLE_FAMILIES, "every other family"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    total = {f: [0, 0] for f in (*TABLE_FAMILIES, "rest")}
+    fa = hours = 0.0
+    for name, r in results.items():
+        cells = [f"{name} ({r['description']})", str(r["false_alarms"])]
+        fa, hours = fa + r["false_alarms"], hours + r["hours"]
+        for fam in (*TABLE_FAMILIES, "rest"):
+            got = [r["attacks"][f] for f in ((fam,) if fam != "rest" else rest)]
+            d, o = sum(x["detected"] for x in got), sum(x["observable"] for x in got)
+            total[fam][0] += d
+            total[fam][1] += o
+            cells.append(f"{d}/{o}")
+        lines.append("| " + " | ".join(cells) + " |")
+    pct = {f: f" ({100 * d / o:.1f} %)" if o else "" for f, (d, o) in total.items()}
+    lines.append(f"| all | {fa:g} in {hours:.0f} h | " + " | ".join(f"{d}/{o}{pct[f]}" for f, (d, o) in total.items())
+                 + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vehicles", default=",".join(HELD_OUT),
@@ -168,7 +196,14 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=20.0, help="sample rate of every drive, Hz (default 20)")
     ap.add_argument("--train-seconds", type=float, default=450.0,
                     help="length of each of the four training drives (default 450 s: 30 min in all)")
+    ap.add_argument("--markdown", action="store_true", help="print the results table (docs/results.md's form)")
+    ap.add_argument("--from-json", metavar="FILE", default=None,
+                    help="print the table of an earlier run's -o FILE instead of running (with --markdown)")
     args = ap.parse_args()
+    if args.from_json:
+        with open(args.from_json) as fh:
+            print(markdown(json.load(fh)))
+        return
     names = [v for v in args.vehicles.split(",") if v]
     unknown = [v for v in names if v not in HELD_OUT and v not in VEHICLES and not v.startswith("drawn:")]
     if unknown:
@@ -184,6 +219,8 @@ def main() -> None:
     if args.output:
         with open(args.output, "w") as fh:
             json.dump(results, fh, indent=1, default=float)
+    if args.markdown:
+        print(markdown(results))
 
 
 if __name__ == "__main__":
