@@ -19,11 +19,14 @@ default, target :math:`F` = ``false_alarms_per_hour`` = 1).  A false alarm is a
 3. exponential tail above :math:`u`: :math:`\\beta = \\overline{p_j - u}`, so
    the rate of excursions above :math:`t` is :math:`R_u e^{-(t - u)/\\beta}`;
 4. :math:`t_1 = u + \\beta \\ln(R_u / F)` when :math:`R_u > F`, else :math:`u`;
-5. :math:`t_1 = \\max(t_1, 1.05 \\max_k m_k)` (``headroom``): the held-out data
-   themselves raise no alarm.  This floor applies while the target expects at
-   most one false alarm in the held-out data (:math:`F \\cdot \\text{hours} \\le 1`,
-   always so for the default 1 per hour and less than an hour held out);
-   a higher target on more data is met by the fit alone.
+5. :math:`t_1 = \\max(t_1, 1.05\\, p_{(K+1)})` (``headroom``), :math:`p_{(K+1)}` the
+   :math:`(K+1)`-th largest excursion peak and :math:`K = \\lceil F \\cdot \\text{hours} \\rceil - 1`
+   the false alarms the target surely allows in the held-out data: the held-out data themselves
+   raise no more alarms than the target allows.  Up to an hour of data at 1 per hour
+   (:math:`K = 0`) that is :math:`1.05 \\max_k m_k`: they raise none.  The exponential fit
+   alone is not enough on more data: on 2 h of training drives it set thresholds that
+   gave 2-18 false alarms per hour on new drives of sixteen drawn cars (docs/results.md,
+   "Round 14"), since the statistics' tails are heavier than exponential.
 
 **Per-sample rate** (:func:`calibrate_threshold`, used when
 ``false_alarm_rate`` :math:`\\alpha` is given): the smallest threshold whose
@@ -132,8 +135,15 @@ def calibrate_false_alarms_per_hour(margins, sample_interval: float, target: flo
     quantile : float
         Level ``u`` of the peaks-over-threshold fit, in (0, 1).
     headroom : float
-        ``t1 >= headroom * max(m)`` when ``target * hours <= 1`` (0 turns the
+        ``t1 >= headroom * p[K]``, ``p`` the excursion peaks from the largest down and
+        ``K = ceil(target * hours) - 1``; ``headroom * max(m)`` when ``K = 0`` (0 turns the
         floor off).
+
+    >>> m = np.zeros(3 * 72_000); m[[1000, 80_000, 150_000, 200_000]] = [30.0, 20.0, 10.0, 5.0]  # 3 h at 20 Hz
+    >>> round(calibrate_false_alarms_per_hour(m, 0.05, target=1.0).threshold, 2)  # 2 alarms surely allowed in 3 h
+    10.5
+    >>> calibrate_false_alarms_per_hour(m[:72_000], 0.05, target=1.0).threshold   # none in the first hour
+    31.5
     """
     if not target > 0:
         raise ValueError(f"false alarms per hour must be positive, got {target}")
@@ -151,7 +161,12 @@ def calibrate_false_alarms_per_hour(margins, sample_interval: float, target: flo
     beta = float(np.mean(peaks - u)) if len(peaks) else 0.0
     fit = u + beta * np.log(rate_u / target) if rate_u > target else u
     top = float(allm.max())
-    floor = headroom * top if target * hours <= 1.0 else 0.0
+    allowed = max(int(np.ceil(target * hours)) - 1, 0)  # the false alarms the target surely allows in these data
+    if allowed == 0:
+        floor = headroom * top
+    else:
+        desc = np.sort(peaks)[::-1]
+        floor = headroom * float(desc[allowed]) if len(desc) > allowed else 0.0
     t1 = float(max(fit, floor, 0.0))
     return Calibration(t1, "false_alarms_per_hour", float(target), n, hours, u, float(quantile), int(len(peaks)),
                        float(rate_u), beta, top, float(headroom), float(fit))
