@@ -88,8 +88,8 @@ def training_advice(minutes: float, target: str) -> str | None:
                 f"for {target} but so little data under-samples the rare excursions of normal driving (one 10-min "
                 f"drive gave 12-36 per hour on new drives); give at least {MIN_MINUTES:.0f} min of varied driving")
     if minutes < GOOD_MINUTES:
-        return (f"note: {minutes:.1f} min of usable attack-free driving; on new cars {GOOD_MINUTES:.0f} min or more "
-                f"gave fewer false alarms on new drives and found more blocked-pedal attacks "
+        return (f"note: {minutes:.1f} min of usable attack-free driving; on new cars {GOOD_MINUTES:.0f} min instead "
+                f"of 30 gave fewer false alarms on new drives and found more blocked-pedal attacks "
                 f"(docs/results.md, \"Round 14\")")
     return None
 
