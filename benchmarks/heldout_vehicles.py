@@ -205,16 +205,12 @@ def main() -> None:
             print(markdown(json.load(fh)))
         return
     names = [v for v in args.vehicles.split(",") if v]
-    unknown = [v for v in names if v not in HELD_OUT and v not in VEHICLES and not v.startswith("drawn:")]
-    if unknown:
-        raise SystemExit(f"heldout_vehicles.py: unknown vehicle(s) {', '.join(unknown)}; choose from "
-                         f"{', '.join(HELD_OUT)} (or the catalogue's {', '.join(VEHICLES)}, for the same protocol)")
     VEHICLES.update({n: HELD_OUT[n] for n in names if n in HELD_OUT})  # this process only
     for n in names:
         try:
-            get_vehicle(n)  # a malformed drawn:N fails before any work
+            get_vehicle(n)  # an unknown name or a malformed drawn:N fails before any work, naming the choices
         except SpecError as err:
-            raise SystemExit(f"heldout_vehicles.py: {err}") from None
+            raise SystemExit(f"heldout_vehicles.py: {err}; or a held-out car: {', '.join(HELD_OUT)}") from None
     results = {n: run_vehicle(n, rate_hz=args.rate, train_s=args.train_seconds) for n in names}
     if args.output:
         with open(args.output, "w") as fh:

@@ -39,9 +39,8 @@ import numpy as np
 
 from vids.errors import SpecError
 from vids.simulate.params import SensorParams, VehicleParams
-from vids.simulate.vehicles import Vehicle, electric_torque_curve
+from vids.simulate.vehicles import DRAWN_PREFIX, Vehicle, electric_torque_curve
 
-PREFIX = "drawn:"
 #: the lowest engine speed of every drawn torque curve, rpm
 IDLE_RPM = 800.0
 #: the speed at which the top gear's engine speed is set (130 km/h)
@@ -177,7 +176,7 @@ def draw_vehicle(rng: np.random.Generator) -> Vehicle:
 
 def drawn_vehicle(name: str) -> Vehicle:
     """The car named ``drawn:N``: :func:`draw_vehicle` with ``numpy.random.default_rng(N)``."""
-    text = name[len(PREFIX):]
+    text = name[len(DRAWN_PREFIX):]
     if not text.isdigit():
         raise SpecError(f"vehicle {name!r}: N of drawn:N must be a non-negative integer")
     return draw_vehicle(np.random.default_rng(int(text)))

@@ -129,6 +129,8 @@ VEHICLES: dict[str, Vehicle] = {
                       "the sedan towing a trailer: +30 % mass, more drag, same powertrain"),
 }
 DEFAULT_VEHICLE = "sedan"
+#: the names of drawn cars, ``drawn:N`` (:mod:`vids.simulate.draw`)
+DRAWN_PREFIX = "drawn:"
 
 
 def get_vehicle(name: str) -> Vehicle:
@@ -136,7 +138,7 @@ def get_vehicle(name: str) -> Vehicle:
 
     An unknown name is a :class:`vids.errors.SpecError` naming the choices.
     """
-    if isinstance(name, str) and name.startswith("drawn:") and name not in VEHICLES:
+    if isinstance(name, str) and name.startswith(DRAWN_PREFIX) and name not in VEHICLES:
         from vids.simulate.draw import drawn_vehicle
 
         return drawn_vehicle(name)
