@@ -68,6 +68,45 @@ def test_lateral_codes_over_arrays_equal_the_scalar_rule():
     from vids.detect.isolate import with_lateral
     from vids.pipeline.verdicts import lateral_codes
 
-    codes = np.repeat(np.arange(64), 2)
-    alarm = np.tile([False, True], 64)
+    codes = np.repeat(np.arange(64), 4)
+    alarm = np.tile([False, True, False, True], 64)
+    longitudinal = np.tile([False, False, True, True], 64)
     assert lateral_codes(codes, alarm).tolist() == [with_lateral(int(c), bool(a)) for c, a in zip(codes, alarm)]
+    assert (lateral_codes(codes, alarm, longitudinal).tolist()
+            == [with_lateral(int(c), bool(a), bool(g)) for c, a, g in zip(codes, alarm, longitudinal)])
+
+
+def test_a_lateral_alarm_adds_to_the_pedals_when_a_longitudinal_test_alarms_too():
+    from vids.detect.isolate import STEER, YAW_RATE, with_lateral
+
+    assert with_lateral(COMMANDS, True) == YAW_RATE | STEER  # the pedals were only the fall-through
+    assert with_lateral(COMMANDS, True, True) == COMMANDS | YAW_RATE | STEER  # both relations broke
+    assert with_lateral(COMMANDS, False, True) == COMMANDS
+    assert with_lateral(SPEED, True, True) == SPEED | YAW_RATE | STEER
+
+
+def _speed_step_codes(kin_threshold):
+    """Suspect codes of an alarmed stream: 2 s steady at 1 m/s^2, then the speed reading steps up by 1 m/s."""
+    ring, st = np.zeros((21, 2)), np.zeros(STATE_SIZE)
+    codes = []
+    for k in range(120):
+        speed = 10.0 + 0.05 * k + (1.0 if k >= 40 else 0.0)
+        codes.append(suspect_step(ring, st, k >= 40, 0, speed, 1.0, 5.0, 0.0, 0.0, np.nan, np.nan, 0.05, 20, 0.2,
+                                  k == 0, kin_threshold))
+    return np.array(codes)
+
+
+def test_the_kinematic_alarm_holds_the_blame_of_its_evidence():
+    from vids.detect.isolate import HOLD_S, KINEMATIC
+
+    codes = _speed_step_codes(0.5)
+    kin = (codes & KINEMATIC) != 0
+    assert kin[40:60].all()  # the step sits in the 1 s window for 20 samples: broken kinematics
+    held = kin & (np.arange(len(codes)) >= 60)
+    assert held.sum() == round(HOLD_S / 0.05)  # the hold after the evidence
+    assert ((codes[kin] & ~KINEMATIC) == SPEED).all()  # the speed, through the hold too
+    after = ~kin & (np.arange(len(codes)) >= 60)
+    assert ((codes[after] & ~KINEMATIC) == COMMANDS).all()  # then, no reading at fault: the fall-through
+    # without the kinematic test there is no hold, and the fall-through comes at once
+    plain = _speed_step_codes(np.inf)
+    assert (plain[60:] == COMMANDS).all()

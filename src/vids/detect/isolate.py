@@ -25,7 +25,10 @@ an accelerometer that reads ``d`` too much leaves :math:`e = d` and :math:`\kapp
 speed reading that is off leaves :math:`e` alone), else the speed (without that
 test: the reading with the larger normalised innovation), or the yaw rate when its innovation alone is large; else -> the commands
 (``throttle+brake``: the car moved as its sensors say, but not as it was told).
-Not alarmed: empty.
+Not alarmed: empty.  While the kinematic test's alarm holds (:data:`HOLD_S` after its evidence) on a sample
+whose kinematics are no longer broken, the blame stays on the reading that its evidence blamed: the alarm
+says a reading is wrong, and which one did not change within the hold (before, the rule fell through to the
+commands there: a quarter of a 1 m/s speed bias's alarmed samples on a drawn car blamed the pedals).
 
 The kinematic check is also a *test*: :math:`|\kappa_k - b|` above a threshold
 calibrated on attack-free driving (robust profile) alarms by itself -- a speed
@@ -61,8 +64,9 @@ RESPONSE_LIMIT = 3.0
 #: change ``d`` less than it reads; a speed reading that is off leaves the command residual alone
 AGREE_Z = 1.0
 AGREE_SHARE = 0.5
-#: state: offset b, samples seen, initialised, samples since the kinematic test's evidence
-STATE_SIZE = 4
+#: state: offset b, samples seen, initialised, samples since the kinematic test's evidence, the reading the
+#: broken kinematics last blamed (0: none)
+STATE_SIZE = 5
 #: below this speed (m/s) wheel-speed sensors stop measuring: no kinematic evidence
 MIN_SPEED = 1.5
 #: the kinematic alarm holds this long after its evidence (s): one event, not a flicker
@@ -96,17 +100,21 @@ def suspect_names(mask: int) -> str:
     return "+".join(NAMES[b] for b in (SPEED, YAW_RATE, ACCEL, COMMANDS, STEER) if mask & b)
 
 
-def with_lateral(code: int, lateral_alarm: bool) -> int:
-    """A lateral-response alarm blames the steering or the yaw rate (the sensors cannot tell which); it
-    replaces a bare ``throttle+brake`` (which only says that no reading was found at fault).
+def with_lateral(code: int, lateral_alarm: bool, longitudinal_alarm: bool = False) -> int:
+    """A lateral-response alarm blames the steering or the yaw rate (the sensors cannot tell which).  It
+    replaces a bare ``throttle+brake`` where that only says that no reading was found at fault, and adds to
+    it where a longitudinal test (the window, Page, command-response or blocked-command test) alarms too
+    (``longitudinal_alarm``): then the pedals disagree with the acceleration as well, and both are suspects.
 
     >>> suspect_names(with_lateral(COMMANDS, True)), suspect_names(with_lateral(SPEED, True))
     ('yaw_rate+steer', 'speed+yaw_rate+steer')
+    >>> suspect_names(with_lateral(COMMANDS, True, longitudinal_alarm=True))
+    'yaw_rate+throttle+brake+steer'
     """
     if not lateral_alarm:
         return code
     base = code & ~KINEMATIC
-    if base in (0, COMMANDS):
+    if base == 0 or (base == COMMANDS and not longitudinal_alarm):
         return (code & KINEMATIC) | YAW_RATE | STEER
     return code | YAW_RATE | STEER
 
@@ -166,6 +174,7 @@ def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_acce
         st[1] = 0.0
         st[2] = 0.0
         st[3] = 1e9
+        st[4] = 0.0
     dev = kinematic_step(ring, st, speed, accel, dt, window, limit)
     if np.isfinite(dev) and abs(dev) > kin_threshold:
         st[3] = 0.0
@@ -174,9 +183,17 @@ def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_acce
     kin = KINEMATIC if st[3] * dt <= HOLD_S else 0
     if kin:
         alarm = True
+    else:
+        st[4] = 0.0  # the hold is over: its blame with it
     if not alarm:
         return 0
-    return kin | _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit)
+    code = _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit)
+    if gated == 0:
+        if np.isfinite(dev) and abs(dev) > limit:
+            st[4] = code  # the reading the broken kinematics blame
+        elif kin and st[4] != 0.0:
+            code = int(st[4])  # the kinematic alarm's hold keeps the blame of its evidence
+    return kin | code
 
 
 @njit(cache=True, error_model="numpy")

@@ -263,6 +263,7 @@ class Monitor:
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0 or float(res[8]) != 0.0
             response = float(res[3])
             s_response, z_response = float(res[1]), float(res[2])
+        longitudinal = alarm  # every test so far: the pedals and the acceleration (as in batch)
         code = suspect_from_row(self._iso_ring, self._iso_state, bool(alarm), self._out, _ROW_OFFSETS, values[3],
                                 values[5], s_response, z_response, self.model.sample_interval, self._iso_window,
                                 self._iso_limit, self._kin_h)
@@ -270,7 +271,7 @@ class Monitor:
             lat = self._lateral.step(values[2], values[2] * values[3], values[2], o[K.O_X], values[4], _NAN,
                                      o[K.O_RESET] != 0.0)
             if float(lat[4]) != 0.0:
-                code = with_lateral(code, True)
+                code = with_lateral(code, True, bool(longitudinal))
                 alarm = True
         if named:  # a test that says which reading it saw wrong names it (as in batch)
             code = (code & _KINEMATIC) | named

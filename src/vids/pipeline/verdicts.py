@@ -69,10 +69,11 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         pause = last if pause is None else (pause | last)
     res = response_test(model, table, trace, out, method, "response", pause)
     s_response, z_response = (res[:, 1], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
+    longitudinal = table["alarm"].to_numpy() != 0  # every test so far: the pedals and the acceleration
     lateral = response_test(model, table, trace, out, method, "lateral")
     codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), s_response, z_response, method)
     if lateral is not None:
-        codes = lateral_codes(codes, lateral[:, 4] != 0.0)
+        codes = lateral_codes(codes, lateral[:, 4] != 0.0, longitudinal)
     codes = np.where(named != 0, (codes & KINEMATIC) | named, codes)  # a test that says which reading it saw wrong
     if np.isfinite(model.kinematic_for(method)):
         kin = (codes & KINEMATIC) != 0
@@ -195,19 +196,23 @@ def verdict_table(trace: pd.DataFrame, out: np.ndarray, channels=("yaw_rate",)) 
     return pd.DataFrame(cols)
 
 
-def lateral_codes(codes: np.ndarray, lateral_alarm: np.ndarray) -> np.ndarray:
+def lateral_codes(codes: np.ndarray, lateral_alarm: np.ndarray, longitudinal_alarm=None) -> np.ndarray:
     """:func:`vids.detect.isolate.with_lateral` over whole arrays.
 
     >>> from vids.detect.isolate import COMMANDS, SPEED, with_lateral
-    >>> c, a = np.array([0, COMMANDS, SPEED, SPEED]), np.array([True, True, True, False])
-    >>> lateral_codes(c, a).tolist() == [with_lateral(int(x), bool(y)) for x, y in zip(c, a)]
+    >>> c, a = np.array([0, COMMANDS, COMMANDS, SPEED, SPEED]), np.array([True, True, True, True, False])
+    >>> g = np.array([False, False, True, True, False])
+    >>> (lateral_codes(c, a, g).tolist()
+    ...  == [with_lateral(int(x), bool(y), bool(z)) for x, y, z in zip(c, a, g)])
     True
     """
     from vids.detect.isolate import COMMANDS, KINEMATIC, STEER, YAW_RATE
 
     codes = np.asarray(codes, dtype=np.int64)
     base = codes & ~KINEMATIC
-    blamed = np.where((base == 0) | (base == COMMANDS), (codes & KINEMATIC) | YAW_RATE | STEER,
+    backed = (np.zeros(len(codes), bool) if longitudinal_alarm is None
+              else np.asarray(longitudinal_alarm, dtype=bool))
+    blamed = np.where((base == 0) | ((base == COMMANDS) & ~backed), (codes & KINEMATIC) | YAW_RATE | STEER,
                       codes | YAW_RATE | STEER)
     return np.where(np.asarray(lateral_alarm, dtype=bool), blamed, codes).astype(np.int64)
 
