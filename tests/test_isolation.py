@@ -110,3 +110,18 @@ def test_the_kinematic_alarm_holds_the_blame_of_its_evidence():
     # without the kinematic test there is no hold, and the fall-through comes at once
     plain = _speed_step_codes(np.inf)
     assert (plain[60:] == COMMANDS).all()
+
+
+def test_the_lateral_test_sees_the_filters_speed_not_a_zeroed_reading():
+    """A speed DoS zeroes the reading; the lateral model's steer x speed takes the filter's speed, which the
+    gate keeps, so its residual stays what it was (with the reading it predicted a car driving straight)."""
+    model = trained_model(profile="robust")
+    clean = drive(40.0, seed=33)
+    attacked = clean.copy()
+    t = clean["t"].to_numpy()
+    on = (t >= 10.0) & (((t - 10.0) % 2.0) < 1.0)  # a PWM DoS: 1 s in every 2 from 10 s
+    attacked.loc[on, "speed"] = 0.0
+    rc, ra = (model.detect(tr)["r_lateral"].to_numpy() for tr in (clean, attacked))
+    yaw = np.abs(clean["yaw_rate"].to_numpy()[on])
+    assert yaw.max() > 0.1  # it turns while the reading is zeroed: steer x 0 would predict no yaw at all
+    assert np.nanmax(np.abs(ra - rc)) < 0.2 * yaw.max()

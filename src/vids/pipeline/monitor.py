@@ -268,7 +268,7 @@ class Monitor:
                                 values[5], s_response, z_response, self.model.sample_interval, self._iso_window,
                                 self._iso_limit, self._kin_h)
         if self._lateral is not None:
-            lat = self._lateral.step(values[2], values[2] * values[3], values[2], o[K.O_X], values[4], _NAN,
+            lat = self._lateral.step(values[2], values[2] * o[K.O_X], values[2], o[K.O_X], values[4], _NAN,
                                      o[K.O_RESET] != 0.0)
             if float(lat[4]) != 0.0:
                 code = with_lateral(code, True, bool(longitudinal))

@@ -121,6 +121,8 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
 
     samples = response_samples(trace, "yaw_rate" if lateral else "accel", runner.model.command)
     samples[:, 3] = out[:, K.O_X]
+    if lateral:  # and in the lateral model's steer x speed: a zeroed speed reading made it a car driving straight
+        samples[:, 1] = samples[:, 0] * out[:, K.O_X]
     resets = out[:, K.O_RESET] != 0.0
     res = runner.run(samples, resets, pause)
     hit = res[:, 4] != 0.0
