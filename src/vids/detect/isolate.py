@@ -236,6 +236,8 @@ def suspect_from_row(ring, st, alarm, row, offsets, speed, accel, s_response, z_
 def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response, resets, dt, window, limit,
                 kin_threshold, out):
     """:func:`suspect_step` over whole arrays into ``out`` (int64 bitmasks)."""
+    if st.shape[0] != STATE_SIZE or ring.shape[0] < window + 1:  # the kernels index without bounds checks
+        raise ValueError("suspect_run: the state must hold STATE_SIZE values and the ring window + 1 rows")
     for k in range(alarm.shape[0]):
         out[k] = suspect_step(ring, st, alarm[k], gated[k], speed[k], accel[k], ny[k, 0], ny[k, 1], ny[k, 2],
                               s_response[k], z_response[k], dt, window, limit, resets[k], kin_threshold)
@@ -244,6 +246,8 @@ def suspect_run(ring, st, alarm, gated, speed, accel, ny, s_response, z_response
 @njit(cache=True, error_model="numpy", nogil=True)
 def kinematic_run(ring, st, speed, accel, resets, dt, window, limit, out):
     r""":math:`\kappa_k - b` of whole arrays (the kinematic test's statistic, for calibration)."""
+    if st.shape[0] < STATE_SIZE or ring.shape[0] < window + 1:  # the kernels index without bounds checks
+        raise ValueError("kinematic_run: the state must hold STATE_SIZE values and the ring window + 1 rows")
     for k in range(speed.shape[0]):
         if resets[k]:
             st[0] = 0.0

@@ -20,7 +20,7 @@ A 1 m/s step in the speed reading at 20 Hz, the accelerometer reading a steady 1
 
 >>> n = 40; speed = 10 + 0.05 * np.arange(n); speed[20:] += 1.0
 >>> hit = np.zeros(n, np.bool_)
->>> step_run(np.zeros((7, 2)), np.zeros(5), speed, np.ones(n), np.r_[True, np.zeros(n - 1, np.bool_)],
+>>> step_run(np.zeros((7, 2)), np.zeros(STATE_SIZE), speed, np.ones(n), np.r_[True, np.zeros(n - 1, np.bool_)],
 ...          0.05, 6, 0.2, 1.5, 10, hit)
 >>> int(np.flatnonzero(hit)[0]), bool(hit[:20].any())
 (20, False)
@@ -74,6 +74,8 @@ def step_step(ring, st, speed, accel, dt, window, limit, threshold, hold, reset)
 @njit(cache=True, error_model="numpy", nogil=True)
 def step_run(ring, st, speed, accel, resets, dt, window, limit, threshold, hold, out):
     """:func:`step_step` over a trace into ``out`` (bool)."""
+    if st.shape[0] != STATE_SIZE or ring.shape[0] < window + 1:  # the kernels index without bounds checks
+        raise ValueError("step_run: the state must hold STATE_SIZE values and the ring window + 1 rows")
     for k in range(speed.shape[0]):
         out[k] = step_step(ring, st, speed[k], accel[k], dt, window, limit, threshold, hold, resets[k])
 
