@@ -60,6 +60,42 @@ def test_absurd_residuals_stay_finite_and_the_cap_clears_the_alarm():
     assert p.max() == 10.0 and p[10] == 9.5 and p[29] == 0.0  # decays from the cap at the drift per sample
 
 
+def _pulses(on_s, off_s, n_pulses, level=-1.0, dt=0.05, tail_s=20.0):
+    """Acceleration residuals of ``n_pulses`` pulses of ``level`` lasting ``on_s`` with ``off_s`` between them."""
+    on, off = int(round(on_s / dt)), int(round(off_s / dt))
+    r = np.zeros(((on + off) * n_pulses + int(round(tail_s / dt)), 3))
+    for i in range(n_pulses):
+        r[i * (on + off):i * (on + off) + on, 2] = level
+    return r
+
+
+def test_the_alarm_follows_the_evidence_and_not_the_sum_s_slow_decay():
+    from vids.detect.page import HOLD_S, page_alarms
+
+    dt, h = 0.05, 20.0
+    r = _pulses(8.0, 0.0, 1)  # an 8 s window, then normal residuals: the sum decays from 2h at the drift
+    stat, alarm = page_alarms(r, np.zeros(len(r), bool), PageConfig(drift=0.2), h, dt)
+    end = int(8.0 / dt)
+    assert alarm[30:end].all()  # on through the window once over h
+    over = np.flatnonzero(stat > h)[-1] - end  # the sum stays over h for (2h - h) / drift samples
+    assert abs(over - h / 0.2) <= 2
+    last = np.flatnonzero(alarm)[-1] - end
+    assert last <= round(HOLD_S / dt) + 5 < over  # the alarm ends within the hold (and the level's decay)
+    # a PWM attack's 1 s gaps are within the hold: one alarm from the first pulse's onset to the last's end
+    r = _pulses(1.0, 1.0, 10)
+    stat, alarm = page_alarms(r, np.zeros(len(r), bool), PageConfig(drift=0.2), h, dt)
+    on = np.flatnonzero(alarm)
+    assert len(on) == on[-1] - on[0] + 1 and on[-1] - int(19.0 / dt) <= round(HOLD_S / dt) + 5
+    # batch equals the streaming step
+    from vids.detect.page import ALARM_STATE, page_alarm_step, push_settings
+
+    g = np.zeros(ALARM_STATE); g[3] = 1e9
+    alpha, hold = push_settings(dt)
+    steps = [page_alarm_step(g, *row, 0.0, 0.0, 1.0, 0.2, k == 0, 2 * h, h, alpha, float(hold))
+             for k, row in enumerate(r)]
+    assert [bool(a) for _, a in steps] == alarm.tolist() and [p for p, _ in steps] == stat.tolist()
+
+
 @pytest.fixture(scope="module")
 def robust_model():
     return simulated_robust_model()

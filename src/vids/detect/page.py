@@ -10,8 +10,15 @@ Symbols: ``r`` residual ``[speed, yaw_rate, accel]``, ``w`` channel weights,
     g^-_k = \\max(0,\\; g^-_{k-1} - x_k - \\nu), \\qquad
     p_k = \\max(g^+_k, g^-_k)
 
-and the test alarms when :math:`p_k > h` (Page 1954, *Continuous inspection
-schemes*, Biometrika 41).  It complements the paper's window test: a blocked
+and the test alarms while :math:`p_k > h` (Page 1954, *Continuous inspection
+schemes*, Biometrika 41) *and* the evidence still pushes that sum: the residual's recent level
+:math:`e_k = e_{k-1} + \\alpha (x_k - e_{k-1})`, :math:`\\alpha = \\Delta t / \\tau` with
+:math:`\\tau` = :data:`PUSH_TAU_S`, is beyond the drift on the side of the sum that is over
+:math:`h` (:math:`e_k > \\nu` for :math:`g^+`, :math:`e_k < -\\nu` for :math:`g^-`), within the last
+:data:`HOLD_S`.  The sums themselves decay by only :math:`\\nu` per sample, so that without this rule
+the alarm stayed on for up to :math:`(c - 1) h / \\nu` samples after an attack had ended (about 10 s
+after every window of a brake bias, docs/results.md "Round 15"): the verdicts follow the attack,
+and the sum stays high for the next pulse of a PWM attack.  It complements the paper's window test: a blocked
 throttle leaves the acceleration residual on one side for the whole pulse, so
 :math:`g^-` grows steadily, while a gear-shift torque dip is followed by its
 recovery and the sum falls back -- on the embedded simulator, 62-67 % of the
@@ -28,6 +35,14 @@ Examples
 >>> r = np.zeros((6, 3)); r[2:5, 2] = -1.0
 >>> page_statistic(r, np.zeros(6, bool), PageConfig(drift=0.25)).tolist()
 [0.0, 0.0, 0.75, 1.5, 2.25, 2.0]
+
+At ``h = 1`` (sums capped at 2), 20 Hz and a small drift the sum stays over ``h`` for 40 samples after the
+residual has returned to 0; the alarm releases 28 samples after it (the recent level's decay and the hold):
+
+>>> r = np.zeros((60, 3)); r[2:6, 2] = -1.0
+>>> stat, alarm = page_alarms(r, np.zeros(60, bool), PageConfig(drift=0.025), 1.0, 0.05)
+>>> int(np.flatnonzero(stat > 1.0)[-1]), int(np.flatnonzero(alarm)[-1])
+(45, 33)
 """
 
 from __future__ import annotations
@@ -43,6 +58,14 @@ from vids.detect.seam import AlarmResult, is_number as _is_number
 CLAMP = 1e6
 #: the sums are held at most at this multiple of the alarm threshold
 CAP_FACTOR = 2.0
+#: the time constant of the residual's recent level that must push a sum over ``h`` for the alarm (s)
+PUSH_TAU_S = 0.15
+#: the alarm holds this long after that level last pushed (s): one event is one alarm (a launch in first gear
+#: left a residual that wobbled across the drift for 2 s, and a hold of 0.15 s made one false alarm nine),
+#: and a PWM attack's gap of 1 s is not a release (docs/results.md, "Round 15")
+HOLD_S = 1.0
+#: the alarm state beside the sums: the recent level, samples since it last pushed
+ALARM_STATE = 4
 
 
 @dataclass(frozen=True)
@@ -107,6 +130,58 @@ def page_run(g, residuals, resets, w, drift, cap, out):
     for k in range(residuals.shape[0]):
         out[k] = page_step(g, residuals[k, 0], residuals[k, 1], residuals[k, 2],
                            w[0], w[1], w[2], drift, resets[k], cap)
+
+
+@njit(cache=True, error_model="numpy")
+def page_alarm_step(g, r0, r1, r2, w0, w1, w2, drift, reset, cap, h, alpha, hold):
+    """:func:`page_step` and the alarm (module docstring): ``g = [g+, g-, e, samples since e pushed]``
+    (mutated); returns ``(p, alarm)``."""
+    if reset:
+        g[2] = 0.0
+        g[3] = 1e9
+    p = page_step(g, r0, r1, r2, w0, w1, w2, drift, reset, cap)
+    x = w0 * r0 + w1 * r1 + w2 * r2
+    if np.isfinite(x):
+        x = CLAMP if x > CLAMP else (-CLAMP if x < -CLAMP else x)
+        g[2] += alpha * (x - g[2])
+    if (g[0] > h and g[2] > drift) or (g[1] > h and g[2] < -drift):
+        g[3] = 0.0
+    else:
+        g[3] += 1.0
+    return p, p > h and g[3] <= hold
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def page_alarm_run(g, residuals, resets, w, drift, cap, h, alpha, hold, out, alarm):
+    """:func:`page_alarm_step` over a whole ``(n, 3)`` residual array into ``out`` and ``alarm``."""
+    if g.shape[0] != ALARM_STATE:  # the kernels index without bounds checks
+        raise ValueError("page_alarm_run: the state must hold ALARM_STATE values")
+    for k in range(residuals.shape[0]):
+        out[k], alarm[k] = page_alarm_step(g, residuals[k, 0], residuals[k, 1], residuals[k, 2], w[0], w[1], w[2],
+                                           drift, resets[k], cap, h, alpha, hold)
+
+
+def push_settings(dt: float) -> tuple[float, int]:
+    """``(alpha, hold)`` of the alarm rule at sample interval ``dt``.
+
+    >>> alpha, hold = push_settings(0.05); round(alpha, 4), hold
+    (0.3333, 20)
+    """
+    from vids.model.features import seconds_to_samples
+
+    return min(dt / PUSH_TAU_S, 1.0), seconds_to_samples(HOLD_S, dt)
+
+
+def page_alarms(residuals, resets, config: PageConfig, threshold: float, dt: float):
+    """``(p, alarm)`` for every row of ``residuals`` at threshold ``h`` (capped sums, restarting where
+    ``resets``)."""
+    r = np.ascontiguousarray(residuals, dtype=np.float64)
+    out, alarm = np.empty(len(r)), np.zeros(len(r), dtype=np.bool_)
+    alpha, hold = push_settings(dt)
+    page_alarm_run(np.zeros(ALARM_STATE), r, np.ascontiguousarray(resets, dtype=np.bool_),
+                   np.asarray(config.weights, dtype=np.float64), float(config.drift), float(page_cap(threshold)),
+                   float(threshold), alpha, float(hold), out, alarm)
+    return out, alarm
 
 
 def page_cap(threshold: float) -> float:
@@ -204,14 +279,15 @@ class PageTest:
 
     def run(self, model, params, trace, out, evidence):
         h = float(params["thresholds"][evidence.method])
-        stat = page_statistic(evidence.residuals, evidence.restart if evidence.abstain is None
-                              else evidence.restart | evidence.abstain, _config(params), page_cap(h))
+        stat, alarm = page_alarms(evidence.residuals, evidence.restart if evidence.abstain is None
+                                  else evidence.restart | evidence.abstain, _config(params), h, model.sample_interval)
         if evidence.abstain is not None:
             stat[evidence.abstain] = 0.0  # abstains: no statistic (the sums restart), no alarm
-        return AlarmResult(stat > h, {"page": stat})
+            alarm[evidence.abstain] = False
+        return AlarmResult(alarm, {"page": stat})
 
     def stream(self, model, params, method) -> "PageStream":
-        return PageStream(_config(params), float(params["thresholds"][method]))
+        return PageStream(_config(params), float(params["thresholds"][method]), model.sample_interval)
 
     def summary(self, params) -> str:
         return "Page CUSUM thresholds h: " + ", ".join(f"{m} {h:.4g}" for m, h in params["thresholds"].items())
@@ -230,22 +306,24 @@ class PageTest:
 class PageStream:
     """The Page test sample by sample (:func:`page_step`); ``statistic`` is the last :math:`p_k`."""
 
-    def __init__(self, config: PageConfig, threshold: float):
+    def __init__(self, config: PageConfig, threshold: float, dt: float):
         from vids.pipeline.kernel import O_R
 
         self._r = O_R  # the speed and yaw-rate innovations in the kernel's output row
-        self._g = np.zeros(2)
+        self._g = np.zeros(ALARM_STATE)
         self._args = (*(float(w) for w in config.weights), float(config.drift))
-        self._h = threshold
-        self._cap = float(page_cap(threshold))
-        self.statistic = 0.0
+        alpha, hold = push_settings(dt)
+        self._rule = (float(page_cap(threshold)), float(threshold), alpha, float(hold))
+        self.reset()
 
     def reset(self) -> None:
         self._g[:] = 0.0
+        self._g[3] = 1e9
         self.statistic = 0.0
 
     def step(self, values, out, restart, abstain, r_accel) -> bool:
-        p = page_step(self._g, out[self._r], out[self._r + 1], r_accel, *self._args, restart or abstain, self._cap)
+        p, alarm = page_alarm_step(self._g, out[self._r], out[self._r + 1], r_accel, *self._args, restart or abstain,
+                                   *self._rule)
         self.statistic = 0.0 if abstain else p  # abstains (as in batch): no statistic, no alarm
-        return self.statistic > self._h
+        return bool(alarm) and not abstain
 
