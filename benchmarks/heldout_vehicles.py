@@ -31,6 +31,7 @@ import time
 import numpy as np
 
 from vids.errors import SpecError
+from vids.report.vehicles import blame_markdown
 from vids.simulate.params import SensorParams, VehicleParams
 from vids.simulate.vehicles import VEHICLES, Vehicle, electric_torque_curve, get_vehicle
 
@@ -185,7 +186,7 @@ def markdown(results: dict) -> str:
     pct = {f: f" ({100 * d / o:.1f} %)" if o else "" for f, (d, o) in total.items()}
     lines.append(f"| all | {fa:g} in {hours:.0f} h | " + " | ".join(f"{d}/{o}{pct[f]}" for f, (d, o) in total.items())
                  + " |")
-    return "\n".join(lines)
+    return "\n".join(lines + [""] + blame_markdown(results, variant=None))
 
 
 def main() -> None:

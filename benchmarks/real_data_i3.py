@@ -9,7 +9,8 @@ optional motor torque and regeneration, no brake, steering or yaw rate), the mod
 the trips' own 10 Hz on the training trips (default A01-A06, 2.9 h) and run on the others:
 false alarms per hour of attack-free driving, then speed and acceleration DoS (PWM, 2 s period,
 duty 0.5, from 60 s on) injected with the attack catalogue into each held-out trip, with the
-pulses detected of those the attack changed (docs/design.md, "Metrics").  The numbers in
+pulses detected of those the attack changed (docs/design.md, "Metrics") and the isolation (the share of the
+alarmed attacked samples whose ``suspect`` names the attacked reading).  The numbers in
 docs/real-data.md come from this script.
 """
 
@@ -40,6 +41,7 @@ def main(argv=None) -> int:
     import vids
     from vids.attack import apply_attacks, parse_attack
     from vids.evaluate.events import false_alarms, pulse_events
+    from vids.evaluate.oracle import changed_samples
     from vids.ingest import ingest_log
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -71,13 +73,12 @@ def main(argv=None) -> int:
     res["false_alarms"] = {"count": fa, "hours": fa_h, "per_hour": fa / fa_h, "per_trip": per_trip}
     sig = {"speed": 0.05, "yaw_rate": 0.005, "accel": 0.05}  # the 5-sigma rule with the i3's logged resolution
     for name, spec in ATTACKS.items():
-        obs = det = 0
+        obs = det = named = alarmed = 0
         delays = []
+        attack = parse_attack(spec)
         for k in test_ids:
-            tr = apply_attacks(trips[k], [parse_attack(spec)])
+            tr = apply_attacks(trips[k], [attack])
             v = model.detect(tr)
-            from vids.evaluate.oracle import changed_samples
-
             ch = changed_samples(tr, sigmas=sig)
             for p in pulse_events(tr["t"].to_numpy(), tr["attack"].to_numpy(), ch, v["alarm"].to_numpy()):
                 if p.observable:
@@ -85,8 +86,13 @@ def main(argv=None) -> int:
                     det += p.detected
                     if p.detected:
                         delays.append(p.delay)
+            hit = (v["alarm"].to_numpy() != 0) & (tr["attack"].to_numpy() != 0)
+            suspects = v["suspect"].to_numpy()[hit]
+            alarmed += len(suspects)
+            named += sum(bool(set(str(s).split("+")) & set(attack.channels)) for s in suspects)
         res[name] = {"observable": obs, "detected": det, "fraction": det / obs if obs else None,
-                     "median_delay_s": float(np.median(delays)) if delays else None}
+                     "median_delay_s": float(np.median(delays)) if delays else None,
+                     "isolation": named / alarmed if alarmed else None}
     print(json.dumps(res, indent=1))
     if args.output:
         Path(args.output).write_text(json.dumps(res, indent=1))

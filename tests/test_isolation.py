@@ -47,6 +47,41 @@ def test_broken_kinematics_blame_the_reading_that_the_command_residual_points_at
     assert _broken_kinematics_blame(0.0, 0.8, -0.8, -2.0) == SPEED
     # beyond 3 sigmas the accelerometer is blamed whatever the direction, as before
     assert _broken_kinematics_blame(0.8, 0.0, -1.5, -3.5) == ACCEL
+    # ... unless the commands disagree far more than the readings do (a wheel slipping under a brake that the
+    # log does not show): no reading's error explains a residual of 3 m/s^2 beside a break of 0.3
+    assert _broken_kinematics_blame(0.3, 0.0, -3.0, -10.0) == COMMANDS
+    # an accelerometer that reads 0 while the car gains 1 m/s^2: residual and break agree, at any size
+    assert _broken_kinematics_blame(0.0, -1.0, -1.0, -10.0) == ACCEL
+
+
+def _accel_offset_codes(offsets, z_sign):
+    """Suspect codes of a stream at 1 m/s^2 and 10 m/s up whose accelerometer reads ``offsets[k]`` too much from
+    sample 40 on, alarmed from there; the command-response residual explains the offset at 2 sigmas, with the
+    sign ``z_sign[k]`` (-1: it points the other way on that sample)."""
+    ring, st = np.zeros((21, 2)), np.zeros(STATE_SIZE)
+    codes = []
+    for k, (d, zs) in enumerate(zip(offsets, z_sign)):
+        z = 2.0 * zs if d else np.nan
+        codes.append(suspect_step(ring, st, k >= 40, 0, 10.0 + 0.05 * k, 1.0 + d, 0.0, 0.0, 0.0, abs(d) / 2.0, z,
+                                  0.05, 20, 0.2, k == 0))
+    return np.array(codes)
+
+
+def test_an_accelerometer_offset_stays_blamed_while_the_kinematics_keep_it():
+    from vids.detect.isolate import KEEP_AFTER_S
+
+    # 0.5 m/s^2 for 3 s, then 0.15 (under the limit of 0.2, over half of it) for 3 s, then none
+    offsets = [0.0] * 40 + [0.5] * 60 + [0.15] * 60 + [0.0] * 60
+    codes = _accel_offset_codes(offsets, [1.0] * len(offsets))
+    armed = 40 + 20 + round(KEEP_AFTER_S / 0.05)  # the window fills, then the break lasts KEEP_AFTER_S
+    assert (codes[armed:100] == ACCEL).all()
+    # the smaller offset no longer breaks the kinematics, but keeps their deviation's side: still the accelerometer
+    assert (codes[120:160] == ACCEL).all()
+    assert (codes[200:] == COMMANDS).all()  # the offset is gone: no reading at fault
+    # where every third sample's residual points the other way, the alarm's broken samples still vote for it
+    z_sign = [1.0 if k % 3 else -1.0 for k in range(len(offsets))]
+    mixed = _accel_offset_codes(offsets, z_sign)
+    assert (mixed[armed:160] == ACCEL).all()
 
 
 @pytest.mark.parametrize("attack,channels", [({"sensor_attack": ("speed",)}, {"speed"}),

@@ -8,7 +8,7 @@ import pytest
 from vids.cli import main
 from vids.report.protocol import ATTACKS, VARIANTS, Protocol
 from vids.report.reproduce import run_reproduce
-from vids.report.vehicles import VehicleProtocol, vehicles_markdown
+from vids.report.vehicles import VehicleProtocol, blame_matrix, vehicles_markdown
 
 TINY = Protocol(train_duration=90.0, presets=("urban", "highway"), test_seeds=(1,), test_duration=45.0,
                 normal_seeds=(500,), normal_duration=60.0,
@@ -38,6 +38,9 @@ def test_results_cover_every_attack_and_variant(tiny_results):
     assert set(ev["attacks"]) == {"dos-speed"} and ev["attacks"]["dos-speed"]["vids"]["observable"] > 0
     md = vehicles_markdown(tiny_results["vehicles"])  # a drawn car is named as asked for, and described
     assert md.startswith("## The vehicles asked for") and "### drawn:3\n\nA drawn car, 1.14 t, electric" in md
+    blame = blame_matrix(tiny_results["vehicles"])  # the confusion over channels: a zeroed speed blames the speed
+    assert blame["dos-speed"]["n"] > 0 and blame["dos-speed"]["speed"] >= 0.8
+    assert "### Which channel the alarms blame" in md
     for block in tiny_results["attacks"].values():
         assert set(block["variants"]) == set(VARIANTS)
         for d in block["variants"].values():

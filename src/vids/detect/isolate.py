@@ -19,16 +19,30 @@ say which reading departs from the prediction; the innovation gate's verdict
 
 Rule, on each alarmed sample: readings the gate left out -> those readings; else
 kinematics broken -> the accelerometer when it also disagrees with the commands (the
-command-response residual :math:`e` beyond :data:`RESPONSE_LIMIT` sigmas, or beyond :data:`AGREE_Z`
-and pointing at the break: :math:`|e + \kappa_k - b| <` :data:`AGREE_SHARE` :math:`|\kappa_k - b|`, since
-an accelerometer that reads ``d`` too much leaves :math:`e = d` and :math:`\kappa - b = -d`, while a
-speed reading that is off leaves :math:`e` alone), else the speed (without that
-test: the reading with the larger normalised innovation), or the yaw rate when its innovation alone is large; else -> the commands
-(``throttle+brake``: the car moved as its sensors say, but not as it was told).
-Not alarmed: empty.  While the kinematic test's alarm holds (:data:`HOLD_S` after its evidence) on a sample
-whose kinematics are no longer broken, the blame stays on the reading that its evidence blamed: the alarm
-says a reading is wrong, and which one did not change within the hold (before, the rule fell through to the
-commands there: a quarter of a 1 m/s speed bias's alarmed samples on a drawn car blamed the pedals).
+command-response residual :math:`e` beyond :data:`AGREE_Z` sigmas, pointing at the break and at least
+:data:`AGREE_SHARE` of it: :math:`e (\kappa_k - b) < 0` and :math:`|e| >` :data:`AGREE_SHARE` :math:`|\kappa_k - b|`,
+since an accelerometer that reads ``d`` too much leaves :math:`e = d` and :math:`\kappa - b = -d` once the
+window has filled (less of it before), while a speed reading that is off leaves :math:`e` alone; or :math:`e`
+beyond :data:`RESPONSE_LIMIT` sigmas in any direction), else the speed.  But a residual beyond
+:data:`RESPONSE_LIMIT` sigmas and more than :data:`EXPLAIN_RATIO` times the break blames the commands: no
+reading's error explains it (a wheel slips under a command that did not reach the car).  Without the
+command-response test: the speed or the accelerometer, whichever has the larger normalised innovation.
+Kinematics whole: the yaw rate when its innovation alone is large; else -> the commands (``throttle+brake``:
+the car moved as its sensors say, but not as it was told).  Not alarmed: empty.
+
+An alarm is one event, and its blame is decided over the event, not sample by sample:
+
+* between the speed and the accelerometer, the alarm's broken samples vote (the command residual is noisy;
+  per sample, an accelerometer bias on a drawn car flickered between the two);
+* once the kinematics have been broken on one side for :data:`KEEP_AFTER_S` of the alarm, the reading they
+  blamed stays blamed while their deviation keeps that side and :data:`KEEP_SHARE` of the limit (a bias of
+  0.8 m/s^2 against a limit of 0.56 dips under the limit half of the time), and the blame's own offset
+  :math:`b'` learns ten times slower meanwhile (learned at the test's rate, the offset absorbs the bias in a
+  few seconds); the kinematic test's statistic keeps its own offset ``b``;
+* while the kinematic test's alarm holds (:data:`HOLD_S` after its evidence) on a sample whose kinematics are
+  no longer broken, the blame stays on the reading that its evidence blamed.
+
+These rules change only the blame, never an alarm (measured: docs/results.md, "Round 16").
 
 The kinematic check is also a *test*: :math:`|\kappa_k - b|` above a threshold
 calibrated on attack-free driving (robust profile) alarms by itself -- a speed
@@ -59,14 +73,28 @@ MIN_LIMIT = 0.2
 INNOVATION_LIMIT = 4.0
 #: normalised command-response residual beyond which the accelerometer disagrees with the commands
 RESPONSE_LIMIT = 3.0
-#: ... or beyond this many and it explains the broken kinematics (:math:`|e + \\kappa| <` this share of
-#: :math:`|\\kappa|`): an accelerometer off by ``d`` reads ``d`` more than the commands give, and the speed's
-#: change ``d`` less than it reads; a speed reading that is off leaves the command residual alone
+#: ... or beyond this many, pointing at the broken kinematics and at least this share of them (:math:`e \\kappa < 0`,
+#: :math:`|e| >` share :math:`|\\kappa|`): an accelerometer off by ``d`` reads ``d`` more than the commands give,
+#: and the speed's change ``d`` less than it reads; a speed reading that is off leaves the command residual alone
 AGREE_Z = 1.0
 AGREE_SHARE = 0.5
-#: state: offset b, samples seen, initialised, samples since the kinematic test's evidence, the reading the
-#: broken kinematics last blamed (0: none)
-STATE_SIZE = 5
+#: broken kinematics with a command residual this many times their deviation do not blame the accelerometer:
+#: an accelerometer off by ``d`` leaves a residual near ``d``; a wheel that slips under a command that did
+#: not reach the car leaves a small deviation beside a large residual
+EXPLAIN_RATIO = 3.0
+#: state: the kinematic check's offset b, samples seen, whether initialised; samples since the kinematic test's
+#: evidence, the reading the broken kinematics last blamed (0: none); the blame's own offset (learned slowly while a
+#: reading is blamed), the reading the alarm keeps blaming (0: none), the side of the deviation that armed it and
+#: how many samples the kinematics were broken on that side, the alarm's votes for the accelerometer (+1) against
+#: the speed (-1)
+K_OFFSET, K_SEEN, K_INIT, K_SINCE, K_HELD, K_BLAME_OFFSET, K_KEPT, K_SIDE, K_BROKEN, K_VOTES = range(10)
+STATE_SIZE = 10
+#: while the alarm lasts, a reading the broken kinematics blamed stays blamed while their deviation keeps
+#: its sign and this share of the limit
+KEEP_SHARE = 0.5
+#: ... once they have been broken on one side for this long (s) in the alarm: the accelerometer's lag breaks them
+#: for a moment at every jolt
+KEEP_AFTER_S = 0.5
 #: below this speed (m/s) wheel-speed sensors stop measuring: no kinematic evidence
 MIN_SPEED = 1.5
 #: the kinematic alarm holds this long after its evidence (s): one event, not a flicker
@@ -129,13 +157,24 @@ def kinematic_statistics(trace, resets, dt: float, window: int, limit: float):
 
 
 @njit(cache=True, error_model="numpy")
+def _offset_step(dev, limit, dt, slow):
+    """The offset's change for a deviation ``dev``: an EWMA of :data:`TAU_S`; beyond the limit, or ``slow``,
+    ten times slower and by at most the limit per sample (a grade that changes is learned in time, a spoofed
+    reading for a few seconds is not)."""
+    a = min(dt / TAU_S, 1.0)
+    if abs(dev) < limit and not slow:
+        return a * dev
+    return 0.1 * a * max(-limit, min(dev, limit))
+
+
+@njit(cache=True, error_model="numpy")
 def kinematic_step(ring, st, speed, accel, dt, window, limit):
     """Advance the kinematic check by one sample; returns :math:`\\kappa_k - b` (NaN until ``window`` samples)."""
-    n = int(st[1])
+    n = int(st[K_SEEN])
     head = n % (window + 1)
     ring[head, 0] = speed
     ring[head, 1] = accel
-    st[1] = n + 1
+    st[K_SEEN] = n + 1
     if n < window or not (np.isfinite(speed) and np.isfinite(accel)):
         return np.nan
     old = ring[(n - window) % (window + 1), 0]
@@ -148,15 +187,11 @@ def kinematic_step(ring, st, speed, accel, dt, window, limit):
     kappa = (speed - old) / (window * dt) - mean_a
     if not np.isfinite(kappa):
         return np.nan
-    if st[2] == 0.0:
-        st[0] = kappa
-        st[2] = 1.0
-    dev = kappa - st[0]
-    a = min(dt / TAU_S, 1.0)
-    if abs(dev) < limit:
-        st[0] += a * dev
-    else:  # beyond the limit ten times slower and by at most the limit: a grade that changes is learned in time,
-        st[0] += 0.1 * a * (limit if dev > 0 else -limit)  # a spoofed reading for a few seconds is not
+    if st[K_INIT] == 0.0:
+        st[K_OFFSET] = kappa
+        st[K_INIT] = 1.0
+    dev = kappa - st[K_OFFSET]
+    st[K_OFFSET] += _offset_step(dev, limit, dt, False)
     return dev
 
 
@@ -170,30 +205,59 @@ def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_acce
     The kinematic test: ``|kappa - b| > kin_threshold`` is an alarm of its own (bit :data:`KINEMATIC`
     in the returned value, above the channel bits); it lasts while the evidence does."""
     if reset:
-        st[0] = 0.0
-        st[1] = 0.0
-        st[2] = 0.0
-        st[3] = 1e9
-        st[4] = 0.0
+        st[:] = 0.0
+        st[K_SINCE] = 1e9
+    was, b = st[K_INIT], st[K_OFFSET]
     dev = kinematic_step(ring, st, speed, accel, dt, window, limit)
+    dev_blame = np.nan
+    if np.isfinite(dev):
+        if was == 0.0:  # kinematic_step has just set its offset
+            st[K_BLAME_OFFSET] = st[K_OFFSET]
+        dev_blame = dev + b - st[K_BLAME_OFFSET] if was != 0.0 else dev  # kappa less the blame's offset
+        st[K_BLAME_OFFSET] += _offset_step(dev_blame, limit, dt, st[K_KEPT] != 0.0)  # slowly while one is blamed
     if np.isfinite(dev) and abs(dev) > kin_threshold:
-        st[3] = 0.0
+        st[K_SINCE] = 0.0
     else:
-        st[3] += 1.0
-    kin = KINEMATIC if st[3] * dt <= HOLD_S else 0
+        st[K_SINCE] += 1.0
+    kin = KINEMATIC if st[K_SINCE] * dt <= HOLD_S else 0
     if kin:
         alarm = True
     else:
-        st[4] = 0.0  # the hold is over: its blame with it
+        st[K_HELD] = 0.0  # the hold is over: its blame with it
     if not alarm:
+        st[K_KEPT] = 0.0
+        st[K_BROKEN] = 0.0
+        st[K_VOTES] = 0.0
         return 0
-    code = _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit)
+    code = _blame(dev_blame, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit)
     if gated == 0:
-        if np.isfinite(dev) and abs(dev) > limit:
-            st[4] = code  # the reading the broken kinematics blame
-        elif kin and st[4] != 0.0:
-            code = int(st[4])  # the kinematic alarm's hold keeps the blame of its evidence
+        code = _event_blame(st, code, dev_blame, kin, limit, dt)
     return kin | code
+
+
+@njit(cache=True, error_model="numpy")
+def _event_blame(st, code, dev, kin, limit, dt):
+    """The blame of an alarmed sample over its alarm (module docstring): the votes, the kept reading and the
+    kinematic hold; ``code`` the sample's own blame, ``dev`` the kinematic deviation from the blame's offset."""
+    if np.isfinite(dev) and abs(dev) > limit:
+        if code == ACCEL or code == SPEED:  # which of the two: the alarm's broken samples vote
+            st[K_VOTES] += 1.0 if code == ACCEL else -1.0
+            if st[K_VOTES] != 0.0:
+                code = ACCEL if st[K_VOTES] > 0.0 else SPEED
+        st[K_HELD] = code  # the reading the broken kinematics blame
+        side = 1.0 if dev > 0 else -1.0
+        st[K_BROKEN] = st[K_BROKEN] + 1.0 if side == st[K_SIDE] else 1.0
+        st[K_SIDE] = side
+        if st[K_BROKEN] * dt >= KEEP_AFTER_S and code != COMMANDS:
+            st[K_KEPT] = code
+    elif kin and st[K_HELD] != 0.0:
+        code = int(st[K_HELD])  # the kinematic alarm's hold keeps the blame of its evidence
+    elif st[K_KEPT] != 0.0 and code == COMMANDS:
+        if np.isfinite(dev) and dev * st[K_SIDE] > KEEP_SHARE * limit:
+            code = int(st[K_KEPT])  # the reading keeps the offset that broke the kinematics
+        elif np.isfinite(dev):
+            st[K_KEPT] = 0.0
+    return code
 
 
 @njit(cache=True, error_model="numpy")
@@ -203,12 +267,12 @@ def _blame(dev, gated, ny_speed, ny_yaw, ny_accel, z_response, s_response, limit
     broken = np.isfinite(dev) and abs(dev) > limit
     if broken:
         if np.isfinite(z_response):  # the commands explain the speed, or they explain the accelerometer
-            if abs(z_response) > RESPONSE_LIMIT:
-                return ACCEL
             e = z_response * s_response  # an accelerometer off by d: e = d and kappa = -d; a speed off: e ~ 0
-            if abs(z_response) > AGREE_Z and abs(e + dev) < AGREE_SHARE * abs(dev):
-                return ACCEL
-            return SPEED
+            if abs(z_response) > RESPONSE_LIMIT and abs(e) > EXPLAIN_RATIO * abs(dev):
+                return COMMANDS  # the commands disagree far more than the readings do: no reading's error explains it
+            if abs(z_response) > AGREE_Z and e * dev < 0.0 and abs(e) > AGREE_SHARE * abs(dev):
+                return ACCEL  # the residual points at the break and is at least half of it
+            return ACCEL if abs(z_response) > RESPONSE_LIMIT else SPEED
         s = ny_speed if np.isfinite(ny_speed) else 0.0
         a = ny_accel if np.isfinite(ny_accel) else 0.0
         return SPEED if s >= a else ACCEL
@@ -250,8 +314,8 @@ def kinematic_run(ring, st, speed, accel, resets, dt, window, limit, out):
         raise ValueError("kinematic_run: the state must hold STATE_SIZE values and the ring window + 1 rows")
     for k in range(speed.shape[0]):
         if resets[k]:
-            st[0] = 0.0
-            st[1] = 0.0
-            st[2] = 0.0
-            st[3] = 1e9
+            st[K_OFFSET] = 0.0
+            st[K_SEEN] = 0.0
+            st[K_INIT] = 0.0
+            st[K_SINCE] = 1e9
         out[k] = kinematic_step(ring, st, speed[k], accel[k], dt, window, limit)

@@ -48,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vids.detect.isolate import HOLD_S, MIN_SPEED, SPEED, STATE_SIZE as _KIN_STATE, kinematic_step
+from vids.detect.isolate import HOLD_S, K_OFFSET, K_SEEN, MIN_SPEED, SPEED, STATE_SIZE as _KIN_STATE, kinematic_step
 from vids.model.features import seconds_to_samples
 from vids.detect.seam import AlarmResult, Defaults, is_number
 
@@ -83,7 +83,7 @@ def hold_samples(dt: float) -> int:
 def _largest_jump(ring, st, window):
     """The reading's largest change between two consecutive samples of the window (signed), and how many of
     the changes before it are not zero (a frozen reading's are)."""
-    n = int(st[1]) - 1  # the sample just written
+    n = int(st[K_SEEN]) - 1  # the sample just written
     best = 0.0
     moved = 0
     for j in range(min(window, n)):  # from the newest change back
@@ -108,7 +108,7 @@ def step_step(ring, st, speed, accel, filter_speed, dt, window, limit, threshold
     dev = kinematic_step(ring, st, speed, accel, dt, window, limit)
     if st[S_ACTIVE] != 0.0:
         if np.isfinite(accel):
-            st[S_REF] += (accel - st[0]) * dt
+            st[S_REF] += (accel - st[K_OFFSET]) * dt
         st[S_AGE] += 1.0
     if np.isfinite(dev) and abs(dev) > threshold:
         if st[S_SINCE] > hold:  # a new event

@@ -68,6 +68,7 @@ def score(traces, verdicts, sigmas) -> dict:
     tp = fp = fn = tn = 0
     otp = ofp = ofn = 0
     iso_ok = iso_n = 0
+    blamed: dict[str, int] = {}
     fa, hours = 0, 0.0
     for tr, v in zip(traces, verdicts):
         t = tr["t"].to_numpy(float)
@@ -92,12 +93,14 @@ def score(traces, verdicts, sigmas) -> dict:
             for s in v["suspect"].to_numpy()[hit]:
                 iso_n += 1
                 iso_ok += bool(set(str(s).split("+")) & names)
+                blamed[str(s)] = blamed.get(str(s), 0) + 1
     f1 = 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else None
     oracle = 2 * otp / (2 * otp + ofp + ofn) if otp + ofp + ofn else None
     return {"observable": obs, "detected": det, "detected_fraction": det / obs if obs else None,
             "median_delay_s": float(np.median(delays)) if delays else None, "f1": f1, "oracle_f1": oracle,
             "f1_vs_oracle": f1 / oracle if (f1 is not None and oracle) else None,
-            "isolation": iso_ok / iso_n if iso_n else None, "false_alarms": fa, "hours": hours}
+            "isolation": iso_ok / iso_n if iso_n else None, "suspects": blamed, "false_alarms": fa,
+            "hours": hours}
 
 
 def run_vehicles(protocol: VehicleProtocol = VEHICLE_FULL, say=lambda msg: None, seed: int = 0) -> dict:
@@ -173,4 +176,55 @@ def vehicles_markdown(results: dict) -> str:
             lines.append(f"| {fam} | {_cell(block['vids'])} | {_cell(block.get('paper/ukf-mlp'))} | "
                          f"{_cell(block.get('robust/kf-physics'))} |")
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines + blame_markdown(results))
+
+
+#: the columns of the blame matrix: a ``suspect`` names one or more of them
+BLAME_COLUMNS = ("speed", "yaw_rate", "accel", "throttle+brake", "steer")
+
+
+def blame_matrix(results: dict, variant: str | None = "vids") -> dict[str, dict]:
+    """Over every vehicle of ``results``: per attack family, the alarmed attacked samples (``n``) and the share
+    of them whose ``suspect`` names each channel of :data:`BLAME_COLUMNS` (a sample that names two channels counts
+    in both, so a row may sum to more than 1).  ``variant``: the detector's key in each family's block (None:
+    the block is the detector's score itself, as ``benchmarks/heldout_vehicles.py`` writes it).
+
+    >>> r = {"car": {"attacks": {"bias-accel": {"vids": {"suspects": {"accel": 3, "speed+accel": 1}}}}}}
+    >>> blame_matrix(r)["bias-accel"]["accel"], blame_matrix(r)["bias-accel"]["speed"]
+    (1.0, 0.25)
+    """
+    pooled: dict[str, dict[str, int]] = {}
+    for res in results.values():
+        for fam, block in res["attacks"].items():
+            scored = block if variant is None else (block.get(variant) or {})
+            for s, k in (scored.get("suspects") or {}).items():
+                row = pooled.setdefault(fam, {})
+                row[s] = row.get(s, 0) + k
+    out = {}
+    for fam, row in pooled.items():
+        n = sum(row.values())
+        shares = {c: sum(k for s, k in row.items() if _names(s, c)) / n for c in BLAME_COLUMNS}
+        out[fam] = {"n": n, **shares}
+    return out
+
+
+def _names(suspect: str, column: str) -> bool:
+    if column == "throttle+brake":
+        return bool({"throttle", "brake"} & set(suspect.split("+")))
+    return column in suspect.split("+")
+
+
+def blame_markdown(results: dict, variant: str | None = "vids") -> list[str]:
+    """The blame matrix (:func:`blame_matrix`) as a results.md table; nothing for results without suspects."""
+    m = blame_matrix(results, variant)
+    if not m:
+        return []
+    lines = ["### Which channel the alarms blame (default detector, every vehicle above)", "",
+             "Rows: the attack family and its attacked channels; cells: the share of its alarmed attacked samples "
+             "whose `suspect` names each channel (a sample naming two counts in both).", "",
+             "| attack | alarmed attacked samples | " + " | ".join(BLAME_COLUMNS) + " |",
+             "|---|---|" + "---|" * len(BLAME_COLUMNS)]
+    for fam, row in m.items():
+        cells = " | ".join(f"{100 * row[c]:.0f} %" for c in BLAME_COLUMNS)
+        lines.append(f"| {fam} | {row['n']} | {cells} |")
+    return lines + [""]
