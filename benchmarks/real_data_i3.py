@@ -40,8 +40,8 @@ ATTACKS = {
 def main(argv=None) -> int:
     import vids
     from vids.attack import apply_attacks, parse_attack
-    from vids.evaluate.events import false_alarms, pulse_events
-    from vids.evaluate.oracle import changed_samples
+    from vids.evaluate.events import false_alarms
+    from vids.report.vehicles import score
     from vids.ingest import ingest_log
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -73,26 +73,13 @@ def main(argv=None) -> int:
     res["false_alarms"] = {"count": fa, "hours": fa_h, "per_hour": fa / fa_h, "per_trip": per_trip}
     sig = {"speed": 0.05, "yaw_rate": 0.005, "accel": 0.05}  # the 5-sigma rule with the i3's logged resolution
     for name, spec in ATTACKS.items():
-        obs = det = named = alarmed = 0
-        delays = []
         attack = parse_attack(spec)
-        for k in test_ids:
-            tr = apply_attacks(trips[k], [attack])
-            v = model.detect(tr)
-            ch = changed_samples(tr, sigmas=sig)
-            for p in pulse_events(tr["t"].to_numpy(), tr["attack"].to_numpy(), ch, v["alarm"].to_numpy()):
-                if p.observable:
-                    obs += 1
-                    det += p.detected
-                    if p.detected:
-                        delays.append(p.delay)
-            hit = (v["alarm"].to_numpy() != 0) & (tr["attack"].to_numpy() != 0)
-            suspects = v["suspect"].to_numpy()[hit]
-            alarmed += len(suspects)
-            named += sum(bool(set(str(s).split("+")) & set(attack.channels)) for s in suspects)
-        res[name] = {"observable": obs, "detected": det, "fraction": det / obs if obs else None,
-                     "median_delay_s": float(np.median(delays)) if delays else None,
-                     "isolation": named / alarmed if alarmed else None}
+        traces = [apply_attacks(trips[k], [attack]) for k in test_ids]
+        for tr in traces:
+            tr.attrs["channels"] = set(attack.channels)  # what the isolation counts as named right
+        b = score(traces, [model.detect(tr) for tr in traces], sig)
+        res[name] = {"observable": b["observable"], "detected": b["detected"], "fraction": b["detected_fraction"],
+                     "median_delay_s": b["median_delay_s"], "isolation": b["isolation"]}
     print(json.dumps(res, indent=1))
     if args.output:
         Path(args.output).write_text(json.dumps(res, indent=1))

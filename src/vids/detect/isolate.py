@@ -106,6 +106,8 @@ STEER = 32
 #: the bit a kinematic-test alarm sets (not a channel)
 KINEMATIC = 16
 NAMES = {SPEED: "speed", YAW_RATE: "yaw_rate", ACCEL: "accel", COMMANDS: "throttle+brake", STEER: "steer"}
+#: the channel bits in the order a ``suspect`` names them
+CHANNELS = (SPEED, YAW_RATE, ACCEL, COMMANDS, STEER)
 
 
 def kinematic_limit(measurement_noise: np.ndarray, window: int, dt: float) -> float:
@@ -125,7 +127,7 @@ def suspect_names(mask: int) -> str:
     >>> suspect_names(SPEED | ACCEL), suspect_names(COMMANDS), suspect_names(0)
     ('speed+accel', 'throttle+brake', '')
     """
-    return "+".join(NAMES[b] for b in (SPEED, YAW_RATE, ACCEL, COMMANDS, STEER) if mask & b)
+    return "+".join(NAMES[b] for b in CHANNELS if mask & b)
 
 
 def with_lateral(code: int, lateral_alarm: bool, longitudinal_alarm: bool = False) -> int:
@@ -168,8 +170,9 @@ def _offset_step(dev, limit, dt, slow):
 
 
 @njit(cache=True, error_model="numpy")
-def kinematic_step(ring, st, speed, accel, dt, window, limit):
-    """Advance the kinematic check by one sample; returns :math:`\\kappa_k - b` (NaN until ``window`` samples)."""
+def _kappa(ring, st, speed, accel, dt, window):
+    """Write one sample into the ring and return :math:`\\kappa_k` (NaN until ``window`` samples, below
+    :data:`MIN_SPEED` or on a missing reading); the offsets start at the first :math:`\\kappa`."""
     n = int(st[K_SEEN])
     head = n % (window + 1)
     ring[head, 0] = speed
@@ -189,10 +192,30 @@ def kinematic_step(ring, st, speed, accel, dt, window, limit):
         return np.nan
     if st[K_INIT] == 0.0:
         st[K_OFFSET] = kappa
+        st[K_BLAME_OFFSET] = kappa
         st[K_INIT] = 1.0
-    dev = kappa - st[K_OFFSET]
-    st[K_OFFSET] += _offset_step(dev, limit, dt, False)
+    return kappa
+
+
+@njit(cache=True, error_model="numpy")
+def _deviation(st, i, kappa, limit, dt, slow):
+    """:math:`\\kappa_k` less the offset ``st[i]``, which then learns (:func:`_offset_step`)."""
+    dev = kappa - st[i]
+    st[i] += _offset_step(dev, limit, dt, slow)
     return dev
+
+
+@njit(cache=True, error_model="numpy")
+def _reset(st):
+    st[:] = 0.0
+    st[K_SINCE] = 1e9
+
+
+@njit(cache=True, error_model="numpy")
+def kinematic_step(ring, st, speed, accel, dt, window, limit):
+    """Advance the kinematic check by one sample; returns :math:`\\kappa_k - b` (NaN until ``window`` samples)."""
+    kappa = _kappa(ring, st, speed, accel, dt, window)
+    return _deviation(st, K_OFFSET, kappa, limit, dt, False) if np.isfinite(kappa) else np.nan
 
 
 @njit(cache=True, error_model="numpy")
@@ -205,16 +228,12 @@ def suspect_step(ring, st, alarm, gated, speed, accel, ny_speed, ny_yaw, ny_acce
     The kinematic test: ``|kappa - b| > kin_threshold`` is an alarm of its own (bit :data:`KINEMATIC`
     in the returned value, above the channel bits); it lasts while the evidence does."""
     if reset:
-        st[:] = 0.0
-        st[K_SINCE] = 1e9
-    was, b = st[K_INIT], st[K_OFFSET]
-    dev = kinematic_step(ring, st, speed, accel, dt, window, limit)
-    dev_blame = np.nan
-    if np.isfinite(dev):
-        if was == 0.0:  # kinematic_step has just set its offset
-            st[K_BLAME_OFFSET] = st[K_OFFSET]
-        dev_blame = dev + b - st[K_BLAME_OFFSET] if was != 0.0 else dev  # kappa less the blame's offset
-        st[K_BLAME_OFFSET] += _offset_step(dev_blame, limit, dt, st[K_KEPT] != 0.0)  # slowly while one is blamed
+        _reset(st)
+    kappa = _kappa(ring, st, speed, accel, dt, window)
+    dev = dev_blame = np.nan
+    if np.isfinite(kappa):  # the test's deviation, and the blame's (its offset learns slowly while one is blamed)
+        dev = _deviation(st, K_OFFSET, kappa, limit, dt, False)
+        dev_blame = _deviation(st, K_BLAME_OFFSET, kappa, limit, dt, st[K_KEPT] != 0.0)
     if np.isfinite(dev) and abs(dev) > kin_threshold:
         st[K_SINCE] = 0.0
     else:
@@ -314,8 +333,5 @@ def kinematic_run(ring, st, speed, accel, resets, dt, window, limit, out):
         raise ValueError("kinematic_run: the state must hold STATE_SIZE values and the ring window + 1 rows")
     for k in range(speed.shape[0]):
         if resets[k]:
-            st[K_OFFSET] = 0.0
-            st[K_SEEN] = 0.0
-            st[K_INIT] = 0.0
-            st[K_SINCE] = 1e9
+            _reset(st)
         out[k] = kinematic_step(ring, st, speed[k], accel[k], dt, window, limit)

@@ -101,6 +101,13 @@ class PageConfig:
 
 
 @njit(cache=True, error_model="numpy")
+def _page_input(r0, r1, r2, w0, w1, w2):
+    """:math:`x_k = w \\cdot r_k`, clamped to :data:`CLAMP` (NaN stays NaN: no evidence)."""
+    x = w0 * r0 + w1 * r1 + w2 * r2
+    return max(-CLAMP, min(x, CLAMP)) if np.isfinite(x) else x
+
+
+@njit(cache=True, error_model="numpy")
 def page_step(g, r0, r1, r2, w0, w1, w2, drift, reset, cap):
     """Advance ``g = [g+, g-]`` (mutated) by one residual; return :math:`p_k`.
 
@@ -111,12 +118,8 @@ def page_step(g, r0, r1, r2, w0, w1, w2, drift, reset, cap):
     if reset:
         g[0] = 0.0
         g[1] = 0.0
-    x = w0 * r0 + w1 * r1 + w2 * r2
+    x = _page_input(r0, r1, r2, w0, w1, w2)
     if np.isfinite(x):
-        if x > CLAMP:
-            x = CLAMP
-        elif x < -CLAMP:
-            x = -CLAMP
         a = g[0] + x - drift
         b = g[1] - x - drift
         g[0] = min(a, cap) if a > 0.0 else 0.0
@@ -140,9 +143,8 @@ def page_alarm_step(g, r0, r1, r2, w0, w1, w2, drift, reset, cap, h, alpha, hold
         g[2] = 0.0
         g[3] = 1e9
     p = page_step(g, r0, r1, r2, w0, w1, w2, drift, reset, cap)
-    x = w0 * r0 + w1 * r1 + w2 * r2
+    x = _page_input(r0, r1, r2, w0, w1, w2)
     if np.isfinite(x):
-        x = CLAMP if x > CLAMP else (-CLAMP if x < -CLAMP else x)
         g[2] += alpha * (x - g[2])
     if (g[0] > h and g[2] > drift) or (g[1] > h and g[2] < -drift):
         g[3] = 0.0

@@ -102,8 +102,7 @@ def step_step(ring, st, speed, accel, filter_speed, dt, window, limit, threshold
     speed at this sample; returns :data:`NONE`, :data:`EVIDENCE` or :data:`OFFSET` (the module docstring's
     hold)."""
     if reset:
-        for i in range(st.shape[0]):
-            st[i] = 0.0
+        st[:] = 0.0
         st[S_SINCE] = 1e9
     dev = kinematic_step(ring, st, speed, accel, dt, window, limit)
     if st[S_ACTIVE] != 0.0:

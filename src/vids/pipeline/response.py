@@ -91,14 +91,18 @@ def torque_command(traces) -> bool:
                                 for tr in traces)
 
 
-def response_samples(trace: pd.DataFrame, target: str = "accel", command: str = "pedals") -> np.ndarray:
+def response_samples(trace: pd.DataFrame, target: str = "accel", command: str = "pedals",
+                     speed: np.ndarray | None = None) -> np.ndarray:
     """``(n, 6)`` rows ``command A, command B, steer, speed, target, gear`` (gear NaN when absent).
 
     ``target="accel"`` (the longitudinal response): A, B = throttle, brake, or with
     ``command="motor_torque"`` the motor torque and 0 (:data:`TORQUE_COMMAND`).  ``target="yaw_rate"``
-    (the lateral response, the same model and test on the yaw rate): A, B = steer, steer x speed, no gear."""
+    (the lateral response, the same model and test on the yaw rate): A, B = steer, steer x speed, no gear.
+    ``speed``: the speed to use instead of the reading (detection takes the filter's, which the innovation
+    gate keeps when the reading is attacked)."""
     n = len(trace)
-    steer, speed = trace["steer"].to_numpy(dtype=float), trace["speed"].to_numpy(dtype=float)
+    steer = trace["steer"].to_numpy(dtype=float)
+    speed = trace["speed"].to_numpy(dtype=float) if speed is None else np.asarray(speed, dtype=float)
     if target == "yaw_rate":
         cols = [steer, steer * speed, steer, speed, trace["yaw_rate"].to_numpy(dtype=float), np.full(n, np.nan)]
     else:

@@ -119,10 +119,8 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
         return None
     from vids.pipeline.response import response_samples
 
-    samples = response_samples(trace, "yaw_rate" if lateral else "accel", runner.model.command)
-    samples[:, 3] = out[:, K.O_X]
-    if lateral:  # and in the lateral model's steer x speed: a zeroed speed reading made it a car driving straight
-        samples[:, 1] = samples[:, 0] * out[:, K.O_X]
+    # the filter's speed, in the lateral model's steer x speed too: a zeroed reading made it a car driving straight
+    samples = response_samples(trace, "yaw_rate" if lateral else "accel", runner.model.command, speed=out[:, K.O_X])
     resets = out[:, K.O_RESET] != 0.0
     res = runner.run(samples, resets, pause)
     hit = res[:, 4] != 0.0

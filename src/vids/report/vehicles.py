@@ -179,20 +179,19 @@ def vehicles_markdown(results: dict) -> str:
     return "\n".join(lines + blame_markdown(results))
 
 
-#: the columns of the blame matrix: a ``suspect`` names one or more of them
-BLAME_COLUMNS = ("speed", "yaw_rate", "accel", "throttle+brake", "steer")
 
 
 def blame_matrix(results: dict, variant: str | None = "vids") -> dict[str, dict]:
     """Over every vehicle of ``results``: per attack family, the alarmed attacked samples (``n``) and the share
-    of them whose ``suspect`` names each channel of :data:`BLAME_COLUMNS` (a sample that names two channels counts
-    in both, so a row may sum to more than 1).  ``variant``: the detector's key in each family's block (None:
-    the block is the detector's score itself, as ``benchmarks/heldout_vehicles.py`` writes it).
+    of them whose ``suspect`` names each channel (:data:`vids.detect.isolate.CHANNELS`; a sample that names two
+    channels counts in both, so a row may sum to more than 1).  ``variant``: the detector's key in each family's
+    block (None: the block is the detector's score itself, as ``benchmarks/heldout_vehicles.py`` writes it).
 
     >>> r = {"car": {"attacks": {"bias-accel": {"vids": {"suspects": {"accel": 3, "speed+accel": 1}}}}}}
     >>> blame_matrix(r)["bias-accel"]["accel"], blame_matrix(r)["bias-accel"]["speed"]
     (1.0, 0.25)
     """
+    columns = _blame_columns()
     pooled: dict[str, dict[str, int]] = {}
     for res in results.values():
         for fam, block in res["attacks"].items():
@@ -203,9 +202,16 @@ def blame_matrix(results: dict, variant: str | None = "vids") -> dict[str, dict]
     out = {}
     for fam, row in pooled.items():
         n = sum(row.values())
-        shares = {c: sum(k for s, k in row.items() if _names(s, c)) / n for c in BLAME_COLUMNS}
+        shares = {c: sum(k for s, k in row.items() if _names(s, c)) / n for c in columns}
         out[fam] = {"n": n, **shares}
     return out
+
+
+def _blame_columns() -> tuple[str, ...]:
+    """The blame matrix's columns: the channels a ``suspect`` can name, in its order."""
+    from vids.detect.isolate import CHANNELS, NAMES
+
+    return tuple(NAMES[b] for b in CHANNELS)
 
 
 def _names(suspect: str, column: str) -> bool:
@@ -219,12 +225,13 @@ def blame_markdown(results: dict, variant: str | None = "vids") -> list[str]:
     m = blame_matrix(results, variant)
     if not m:
         return []
+    columns = _blame_columns()
     lines = ["### Which channel the alarms blame (default detector, every vehicle above)", "",
              "Rows: the attack family and its attacked channels; cells: the share of its alarmed attacked samples "
              "whose `suspect` names each channel (a sample naming two counts in both).", "",
-             "| attack | alarmed attacked samples | " + " | ".join(BLAME_COLUMNS) + " |",
-             "|---|---|" + "---|" * len(BLAME_COLUMNS)]
+             "| attack | alarmed attacked samples | " + " | ".join(columns) + " |",
+             "|---|---|" + "---|" * len(columns)]
     for fam, row in m.items():
-        cells = " | ".join(f"{100 * row[c]:.0f} %" for c in BLAME_COLUMNS)
+        cells = " | ".join(f"{100 * row[c]:.0f} %" for c in columns)
         lines.append(f"| {fam} | {row['n']} | {cells} |")
     return lines + [""]
