@@ -50,7 +50,7 @@ def test_detect_equals_streaming_bit_for_bit(method, adapt, profile):
     page = ["page", "page_alarm"] if profile == "robust" else []
     robust_ukf = profile == "robust" and method == "ukf-mlp"
     response = (["r_response", "response", "response_alarm", "blocked", "blocked_alarm", "weak", "weak_alarm",
-                 "r_lateral", "lateral",
+                 "joint", "joint_alarm", "r_lateral", "lateral",
                  "lateral_alarm"] if robust_ukf else [])
     page = [*page, *(["step_alarm", "drop_alarm", "still_alarm"] if robust_ukf else [])]
     kinematic = ["kinematic_alarm", "stuck_alarm"] if robust_ukf else []

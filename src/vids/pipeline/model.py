@@ -157,6 +157,8 @@ class Model:
     #: blocked group alone) and the threshold of its weak group (inf when off)
     blocked_bank: tuple = BLOCKED_BANK
     weak_threshold: float = float("inf")
+    #: the joint test's level (:mod:`vids.detect.joint`; inf when off)
+    joint_level: float = float("inf")
     #: the detector runs on every ``decimation``-th sample of the traces (:mod:`vids.pipeline.rate`; 1: all);
     #: ``sample_interval`` is the detector's, :attr:`input_interval` the traces'
     decimation: int = 1

@@ -156,6 +156,7 @@ def model_header(model: Model, arrays_sha256: str, arrays: dict[str, np.ndarray]
         "blocked_threshold": model.blocked_threshold if np.isfinite(model.blocked_threshold) else None,
         "blocked_bank": [[float(a), float(b), int(g)] for a, b, g in model.blocked_bank],
         "weak_threshold": model.weak_threshold if np.isfinite(model.weak_threshold) else None,
+        "joint_level": model.joint_level if np.isfinite(model.joint_level) else None,
         "automatic_torque": model.automatic_torque if np.isfinite(model.automatic_torque) else None,
         "stop_speed": model.stop_speed if model.stop_speed > 0 else None,
         "unseen_brake": bool(model.unseen_brake),
@@ -408,4 +409,5 @@ def _build(src, header, arrays) -> Model:
                  blocked_threshold=F.positive_or_off(src, header, "blocked_threshold"),
                  blocked_bank=F.blocked_bank(src, header),
                  weak_threshold=F.positive_or_off(src, header, "weak_threshold"),
+                 joint_level=F.positive_or_off(src, header, "joint_level"),
                  decimation=F.decimation(src, header))

@@ -32,6 +32,10 @@ from vids.detect.standstill import stopping
 from vids.detect.unseen_brake import new_state as new_unseen_state
 from vids.detect.unseen_brake import page_accel_step, unseen_step
 from vids.detect.stuck import stuck_state, stuck_step
+from vids.detect.joint import TESTS as JOINT_TESTS
+from vids.detect.joint import HOLD_S as JOINT_HOLD_S
+from vids.detect.joint import joint_state, joint_step, joint_thresholds
+from vids.model.features import seconds_to_samples
 from vids.pipeline import kernel as K
 from vids.pipeline.alarms import active
 
@@ -127,6 +131,11 @@ class Monitor:
         self._has_yaw = "yaw_rate" in model.channels
         self._response = model.response_runner(method)
         self._response_column = model.response_column  # None: the pedals drive the response model
+        #: the joint test (None when off): its statistics (Page, response, blocked, weak) and their thresholds
+        self._joint = None
+        if self._response is not None and np.isfinite(model.joint_level):
+            self._joint = (np.zeros(len(JOINT_TESTS)), joint_thresholds(model, method), float(model.joint_level),
+                           seconds_to_samples(JOINT_HOLD_S, model.sample_interval), joint_state())
         self._lateral = model.response_runner(method, lateral=True)
         from vids.detect.isolate import STATE_SIZE as _ISO
 
@@ -143,7 +152,6 @@ class Monitor:
         self._gap = None
         if method == "ukf-mlp" and model.coverage_gaps:
             from vids.model.coverage import HOLD_S, GapStream
-            from vids.model.features import seconds_to_samples
 
             self._gap = GapStream(model.coverage_gaps, seconds_to_samples(HOLD_S, model.sample_interval))
         self._unseen = model.unseen_brake_for(method)
@@ -194,6 +202,8 @@ class Monitor:
         self._auto[:] = new_auto_state()
         if self._gap is not None:
             self._gap.reset()
+        if self._joint is not None:
+            self._joint[4][:] = joint_state()
         self._unseen_ring[:] = 0.0
         self._unseen_state[:] = 0.0
         for stream in self._alarm_streams:
@@ -261,6 +271,10 @@ class Monitor:
             res = self._response.step(a, b, values[2], o[K.O_X], values[5],
                                       _NAN if gear is None else float(gear), restart, pause)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0 or float(res[8]) != 0.0
+            if self._joint is not None:  # two tests part of the way at once (as in batch)
+                stats, thresholds, level, hold, state = self._joint
+                stats[0], stats[1], stats[2], stats[3] = page, res[3], res[5], res[7]
+                alarm = joint_step(state, stats, thresholds, level, hold, pause or abstain) or alarm
             response = float(res[3])
             s_response, z_response = float(res[1]), float(res[2])
         longitudinal = alarm  # every test so far: the pedals and the acceleration (as in batch)

@@ -43,6 +43,8 @@ A profile is a named set of training keywords; keywords given to
     torque, what drives the car, and is off when there is none);
   * the blocked-command test (:mod:`vids.detect.blocked`): the same model with the commands zeroed;
     a likelihood ratio says when the car moves as if it got no commands;
+  * the joint test (:mod:`vids.detect.joint`): the Page test and the strongest of the command-response tests past
+    0.7 of their thresholds at once (geometric mean): two models that agree, where each alone stays under its own;
   * the kinematic test (:mod:`vids.detect.isolate`): speed and accelerometer must agree;
   * the step test (:mod:`vids.detect.step`): the kinematic check over 0.3 s, for a reading that jumps;
   * the drop test (:mod:`vids.detect.drop`): a speed reading that falls to zero from a speed no attack-free
@@ -114,7 +116,7 @@ PROFILES: dict[str, Profile] = {
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                           "page": True, "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
-                          "kinematic": True, "lateral": True, "stuck": True, "step": True, "drop": True, "still": True, "automatic": True, "blocked": True,
+                          "kinematic": True, "lateral": True, "stuck": True, "step": True, "drop": True, "still": True, "automatic": True, "blocked": True, "joint": True,
                           "standstill": True, "unseen_brake": True, "coverage_abstain": True,
                           "native_max_hz": 25.0,
                       }),

@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from vids.detect.calibrate import calibrate
+from vids.detect.joint import LEVEL as JOINT_LEVEL
 from vids.errors import InputError, SpecError
 from vids.estimate.gating import GatingConfig
 from vids.estimate.noise import measurement_covariance, process_covariance
@@ -87,7 +88,7 @@ _KEYS = {
     "stuck": ("kinematic", None), "automatic": ("kinematic", None),
     "standstill": ("kinematic", None), "response_gear": ("kinematic", None),
     "unseen_brake": ("kinematic", None), "native_max_hz": ("kinematic", None),
-    "blocked": ("kinematic", None), "coverage_abstain": ("kinematic", None),
+    "blocked": ("kinematic", None), "coverage_abstain": ("kinematic", None), "joint": ("kinematic", None),
     **{name: ("kinematic", None) for name in ALARM_TESTS},  # each alarm test's switch (vids.pipeline.alarms)
     **{key: ("kinematic", None) for test in ALARM_TESTS.values() for key in test.options},  # and its options
 }
@@ -372,6 +373,9 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
 
         fold_config = {**config, "cross_calibrate": False, "response_cross_fit": False}
         model = cross_calibrated(model, loaded, lambda trs: train(trs, seed, False, profile, **fold_config), say)
+    if settings.get("joint") and model.response is not None:  # on the final thresholds (vids.detect.joint)
+        model = replace(model, joint_level=JOINT_LEVEL)
+        say(f"joint test: two tests past {JOINT_LEVEL:g} of their thresholds at once")
     return model
 
 
