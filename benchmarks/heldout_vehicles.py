@@ -19,7 +19,7 @@ median delay, per-sample F1 over the oracle's, isolation).  About 20 s per vehic
 machine when it is quiet, 70 s when it is loaded.
 
 Run: ``.venv/bin/python benchmarks/heldout_vehicles.py [-o results.json] [--vehicles city,sport] [--rate 10]
-[--train-seconds 225] [--markdown]``; ``--from-json results.json`` prints the table of an earlier run.
+[--train-seconds 225] [--set page_drift=0.3] [--markdown]``; ``--from-json results.json`` prints the table of an earlier run.
 """
 
 from __future__ import annotations
@@ -119,9 +119,9 @@ HELD_OUT = {
 PRESETS = ("urban", "suburban", "highway", "mixed")
 
 
-def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 450.0) -> dict:
-    """Train on the vehicle's normal drives (four of ``train_s`` seconds), score the attack-free hour and every
-    family, everything sampled at ``rate_hz``."""
+def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 450.0, options=None) -> dict:
+    """Train on the vehicle's normal drives (four of ``train_s`` seconds; ``options``: training keywords over the
+    default's), score the attack-free hour and every family, everything sampled at ``rate_hz``."""
     from vids.attack import parse_attacks
     from vids.pipeline import train
     from vids.report.vehicles import FAMILIES, score
@@ -131,7 +131,7 @@ def run_vehicle(name: str, say=print, rate_hz: float = 20.0, train_s: float = 45
     sig = sensor_sigmas(entry.sensors)
     t0 = time.perf_counter()
     model = train([simulate(p, train_s, 1000 + i, vehicle=name, rate_hz=rate_hz) for i, p in enumerate(PRESETS)],
-                  seed=0)
+                  seed=0, **(options or {}))
     normals = [simulate(p, 900.0, 600 + i, vehicle=name, rate_hz=rate_hz) for i, p in enumerate(PRESETS)]
     verdicts = [model.detect(t) for t in normals]
     normal = score(normals, verdicts, sig)
@@ -200,7 +200,18 @@ def main() -> None:
     ap.add_argument("--markdown", action="store_true", help="print the results table (docs/results.md's form)")
     ap.add_argument("--from-json", metavar="FILE", default=None,
                     help="print the table of an earlier run's -o FILE instead of running (with --markdown)")
+    ap.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                    help="a training option over the default's, VALUE as JSON (e.g. --set page_drift=0.3); repeatable")
     args = ap.parse_args()
+    options = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        try:
+            options[key] = json.loads(value) if sep else None
+        except json.JSONDecodeError:
+            raise SystemExit(f"heldout_vehicles.py: --set {item}: VALUE must be JSON (a number, true, a list)") from None
+        if not sep or not key:
+            raise SystemExit(f"heldout_vehicles.py: --set {item}: expected KEY=VALUE")
     if args.from_json:
         with open(args.from_json) as fh:
             print(markdown(json.load(fh)))
@@ -212,7 +223,7 @@ def main() -> None:
             get_vehicle(n)  # an unknown name or a malformed drawn:N fails before any work, naming the choices
         except SpecError as err:
             raise SystemExit(f"heldout_vehicles.py: {err}; or a held-out car: {', '.join(HELD_OUT)}") from None
-    results = {n: run_vehicle(n, rate_hz=args.rate, train_s=args.train_seconds) for n in names}
+    results = {n: run_vehicle(n, rate_hz=args.rate, train_s=args.train_seconds, options=options) for n in names}
     if args.output:
         with open(args.output, "w") as fh:
             json.dump(results, fh, indent=1, default=float)

@@ -271,7 +271,7 @@ class Monitor:
             res = self._response.step(a, b, values[2], o[K.O_X], values[5],
                                       _NAN if gear is None else float(gear), restart, pause)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0 or float(res[8]) != 0.0
-            if self._joint is not None:  # two tests part of the way at once (as in batch)
+            if self._joint is not None:  # both models part of the way at once (as in batch)
                 stats, thresholds, level, hold, state = self._joint
                 stats[0], stats[1], stats[2], stats[3] = page, res[3], res[5], res[7]
                 alarm = joint_step(state, stats, thresholds, level, hold, pause or abstain) or alarm

@@ -375,7 +375,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         model = cross_calibrated(model, loaded, lambda trs: train(trs, seed, False, profile, **fold_config), say)
     if settings.get("joint") and model.response is not None:  # on the final thresholds (vids.detect.joint)
         model = replace(model, joint_level=JOINT_LEVEL)
-        say(f"joint test: two tests past {JOINT_LEVEL:g} of their thresholds at once")
+        say(f"joint test: the Page and command-response tests past {JOINT_LEVEL:g} of their thresholds at once")
     return model
 
 

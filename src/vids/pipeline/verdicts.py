@@ -70,7 +70,8 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
     res = response_test(model, table, trace, out, method, "response", pause)
     s_response, z_response = (res[:, 1], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     if res is not None and np.isfinite(model.joint_level):
-        joint_test(model, table, res, method, pause if abstain is None or pause is None else (pause | abstain))
+        held = [m for m in (pause, abstain) if m is not None]  # the pedals not in command, as the stream has it
+        joint_test(model, table, res, method, np.logical_or.reduce(held) if held else None)
     longitudinal = table["alarm"].to_numpy() != 0  # every test so far: the pedals and the acceleration
     lateral = response_test(model, table, trace, out, method, "lateral")
     codes = suspect_codes(model, trace, out, table["alarm"].to_numpy(), s_response, z_response, method)
