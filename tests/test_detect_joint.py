@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from _plant import drive, simulated_robust_model
+from _plant import drive, simulated_robust_model, trained_model
 from vids.detect.joint import LEVEL, TESTS, joint_run, joint_state, joint_statistic
 
 _values = st.floats(0.0, 1e6, allow_nan=False)
@@ -80,6 +80,8 @@ def test_the_paper_profile_and_the_switch_leave_it_off(tmp_path):
     paper = vids.train([drive(150.0, seed=s) for s in (1, 2)], seed=0, epochs=30, profile="paper")
     assert not np.isfinite(paper.joint_level)
     assert "joint_alarm" not in paper.detect(drive(20.0, seed=3)).columns
+    off = trained_model(profile="robust", joint=False)  # `vids train --joint off`
+    assert not np.isfinite(off.joint_level) and "joint_alarm" not in off.detect(drive(20.0, seed=3)).columns
     model = simulated_robust_model()
     path = tmp_path / "m.vids"
     model.save(path)

@@ -13,6 +13,7 @@ SWITCHES = {
     "response": "the command-response test",
     "kinematic": "the kinematic (speed vs accelerometer) test",
     "blocked": "the blocked-command test: does the car move as if it got no commands?",
+    "joint": "the joint test: the Page and command-response tests both part of the way to their thresholds",
     "stuck": "the stuck-reading test: a reading that repeats exactly while the car moves",
     "lateral": "the lateral response test on the yaw rate from the steering",
     "cross_calibrate": "cross-fitted thresholds",
