@@ -176,7 +176,7 @@ def vehicles_markdown(results: dict) -> str:
             lines.append(f"| {fam} | {_cell(block['vids'])} | {_cell(block.get('paper/ukf-mlp'))} | "
                          f"{_cell(block.get('robust/kf-physics'))} |")
         lines.append("")
-    return "\n".join(lines + blame_markdown(results))
+    return "\n".join(lines + blame_markdown(results)).rstrip("\n")  # the caller puts the blank line after it
 
 
 
