@@ -1,4 +1,4 @@
-"""The joint test (vids.detect.joint): two tests part of the way to their thresholds at once."""
+"""The joint test (vids.detect.joint): both models' tests part of the way to their thresholds at once."""
 
 import math
 
@@ -66,6 +66,7 @@ def test_the_default_detector_runs_it_and_streams_as_batch():
     tr = drive(40.0, seed=31, pwm={"start": 10.0}, actuator_attack=("throttle", "brake"))
     v = model.detect(tr)
     assert {"joint", "joint_alarm"} <= set(v.columns)
+    assert v["joint_alarm"].sum() > 0  # the drive exercises the alarm, so that the stream's is compared too
     j = np.nan_to_num(np.column_stack([v["page"], v["response"], v["blocked"], v["weak"]]) / np.array(
         [model.page_threshold(), model.response_threshold, model.blocked_threshold, model.weak_threshold]))
     assert np.allclose(v["joint"], np.sqrt(j[:, 0] * j[:, 1:].max(axis=1)))

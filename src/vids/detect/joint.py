@@ -34,9 +34,12 @@ Examples
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from vids.model.features import seconds_to_samples
 
 #: the tests of the joint statistic, in the order of its arrays
 TESTS = ("page", "response", "blocked", "weak")
@@ -91,9 +94,20 @@ def joint_run(state, statistics, thresholds, level, hold, paused, out):
         out[k, 1] = 1.0 if alarm else 0.0
 
 
-def joint_thresholds(model, method: str) -> np.ndarray:
-    """The thresholds of :data:`TESTS` for ``method`` (inf for a test that is off)."""
-    if method != "ukf-mlp" or model.response is None:
-        return np.full(len(TESTS), np.inf)
-    return np.array([model.page_threshold(method), model.response_threshold, model.blocked_threshold,
-                     model.weak_threshold], dtype=np.float64)
+class JointConfig(NamedTuple):
+    """What the joint test runs with: the thresholds of :data:`TESTS` (inf for a test that is off), its level and
+    its hold (samples)."""
+
+    thresholds: np.ndarray
+    level: float
+    hold: int
+
+
+def joint_config(model, method: str) -> JointConfig | None:
+    """The joint test's settings for ``method``, or None where it does not run (switched off, or no
+    command-response test: the KF baseline, a log without pedals or motor torque)."""
+    if not np.isfinite(model.joint_level) or method != "ukf-mlp" or model.response is None:
+        return None
+    thresholds = np.array([model.page_threshold(method), model.response_threshold, model.blocked_threshold,
+                           model.weak_threshold], dtype=np.float64)
+    return JointConfig(thresholds, float(model.joint_level), seconds_to_samples(HOLD_S, model.sample_interval))

@@ -33,8 +33,7 @@ from vids.detect.unseen_brake import new_state as new_unseen_state
 from vids.detect.unseen_brake import page_accel_step, unseen_step
 from vids.detect.stuck import stuck_state, stuck_step
 from vids.detect.joint import TESTS as JOINT_TESTS
-from vids.detect.joint import HOLD_S as JOINT_HOLD_S
-from vids.detect.joint import joint_state, joint_step, joint_thresholds
+from vids.detect.joint import joint_config, joint_state, joint_step
 from vids.model.features import seconds_to_samples
 from vids.pipeline import kernel as K
 from vids.pipeline.alarms import active
@@ -131,11 +130,10 @@ class Monitor:
         self._has_yaw = "yaw_rate" in model.channels
         self._response = model.response_runner(method)
         self._response_column = model.response_column  # None: the pedals drive the response model
-        #: the joint test (None when off): its statistics (Page, response, blocked, weak) and their thresholds
-        self._joint = None
-        if self._response is not None and np.isfinite(model.joint_level):
-            self._joint = (np.zeros(len(JOINT_TESTS)), joint_thresholds(model, method), float(model.joint_level),
-                           seconds_to_samples(JOINT_HOLD_S, model.sample_interval), joint_state())
+        #: the joint test's settings (None when it does not run), its state and this sample's statistics
+        self._joint = joint_config(model, method)
+        self._joint_state = joint_state()
+        self._joint_stats = np.zeros(len(JOINT_TESTS))
         self._lateral = model.response_runner(method, lateral=True)
         from vids.detect.isolate import STATE_SIZE as _ISO
 
@@ -202,8 +200,7 @@ class Monitor:
         self._auto[:] = new_auto_state()
         if self._gap is not None:
             self._gap.reset()
-        if self._joint is not None:
-            self._joint[4][:] = joint_state()
+        self._joint_state[:] = joint_state()
         self._unseen_ring[:] = 0.0
         self._unseen_state[:] = 0.0
         for stream in self._alarm_streams:
@@ -272,9 +269,10 @@ class Monitor:
                                       _NAN if gear is None else float(gear), restart, pause)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0 or float(res[8]) != 0.0
             if self._joint is not None:  # both models part of the way at once (as in batch)
-                stats, thresholds, level, hold, state = self._joint
+                stats, cfg = self._joint_stats, self._joint
                 stats[0], stats[1], stats[2], stats[3] = page, res[3], res[5], res[7]
-                alarm = joint_step(state, stats, thresholds, level, hold, pause or abstain) or alarm
+                alarm = joint_step(self._joint_state, stats, cfg.thresholds, cfg.level, cfg.hold,
+                                   pause or abstain) or alarm
             response = float(res[3])
             s_response, z_response = float(res[1]), float(res[2])
         longitudinal = alarm  # every test so far: the pedals and the acceleration (as in batch)

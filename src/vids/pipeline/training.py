@@ -373,7 +373,8 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
 
         fold_config = {**config, "cross_calibrate": False, "response_cross_fit": False}
         model = cross_calibrated(model, loaded, lambda trs: train(trs, seed, False, profile, **fold_config), say)
-    if settings.get("joint") and model.response is not None:  # on the final thresholds (vids.detect.joint)
+    # on the final thresholds (vids.detect.joint); both models' tests must be there, or its statistic is always 0
+    if settings.get("joint") and model.response is not None and np.isfinite(model.page_threshold()):
         model = replace(model, joint_level=JOINT_LEVEL)
         say(f"joint test: the Page and command-response tests past {JOINT_LEVEL:g} of their thresholds at once")
     return model

@@ -69,7 +69,7 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         pause = last if pause is None else (pause | last)
     res = response_test(model, table, trace, out, method, "response", pause)
     s_response, z_response = (res[:, 1], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
-    if res is not None and np.isfinite(model.joint_level):
+    if res is not None:
         held = [m for m in (pause, abstain) if m is not None]  # the pedals not in command, as the stream has it
         joint_test(model, table, res, method, np.logical_or.reduce(held) if held else None)
     longitudinal = table["alarm"].to_numpy() != 0  # every test so far: the pedals and the acceleration
@@ -146,18 +146,19 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
 
 def joint_test(model, table, res, method: str, paused=None) -> None:
     """Add the joint test's ``joint`` and ``joint_alarm`` columns (:mod:`vids.detect.joint`) from the Page
-    statistic and the command-response runner's outputs ``res``, and OR its alarm in."""
-    from vids.detect.joint import HOLD_S, TESTS, joint_run, joint_state, joint_thresholds
-    from vids.model.features import seconds_to_samples
+    statistic and the command-response runner's outputs ``res``, and OR its alarm in (nothing where it is off)."""
+    from vids.detect.joint import TESTS, joint_config, joint_run, joint_state
 
+    config = joint_config(model, method)
+    if config is None:
+        return
     stats = np.zeros((len(res), len(TESTS)))
     if "page" in table:
         stats[:, 0] = table["page"].to_numpy(dtype=np.float64)
     stats[:, 1], stats[:, 2], stats[:, 3] = res[:, 3], res[:, 5], res[:, 7]
     paused_ = np.zeros(len(res), bool) if paused is None else np.ascontiguousarray(paused, dtype=bool)
     j = np.empty((len(res), 2))
-    joint_run(joint_state(), stats, joint_thresholds(model, method), float(model.joint_level),
-              seconds_to_samples(HOLD_S, model.sample_interval), paused_, j)
+    joint_run(joint_state(), stats, config.thresholds, config.level, config.hold, paused_, j)
     hit = j[:, 1] != 0.0
     table["joint"] = j[:, 0]
     table["joint_alarm"] = hit.astype(np.int8)

@@ -179,8 +179,6 @@ def vehicles_markdown(results: dict) -> str:
     return "\n".join(lines + blame_markdown(results)).rstrip("\n")  # the caller puts the blank line after it
 
 
-
-
 def blame_matrix(results: dict, variant: str | None = "vids") -> dict[str, dict]:
     """Over every vehicle of ``results``: per attack family, the alarmed attacked samples (``n``) and the share
     of them whose ``suspect`` names each channel (:data:`vids.detect.isolate.CHANNELS`; a sample that names two
