@@ -72,11 +72,20 @@ def test_cross_fitting_folds_hold_every_kind_of_driving():
 
     four = [(f"d{i}", simulate("urban", duration=400, seed=i)) for i in range(2)]
     (a, b), (b2, a2) = folds(four, 0.05)
-    assert [n for n, _ in a] == ["d0[first half]", "d1[first half]"] and a2 == a and b2 == b
+    assert [n for n, _ in a] == ["d0[part 1/2]", "d1[part 1/2]"] and a2 == a and b2 == b
     many = [(f"d{i}", simulate("urban", duration=120, seed=i)) for i in range(6)]
     (a, b), _ = folds(many, 0.05)
     assert [n for n, _ in a] == ["d0", "d2", "d4"]
     assert folds([("short", simulate("urban", duration=100, seed=1))], 0.05) == []
+    quarters = folds(four, 0.05, k=4)  # 800 s: two folds of 400 s, not four of 200 s
+    assert len(quarters) == 2
+    long = [(f"d{i}", simulate("urban", duration=900, seed=i)) for i in range(2)]
+    four_folds = folds(long, 0.05, k=4)
+    assert len(four_folds) == 4
+    for fit, test in four_folds:  # every sample is tested once and fitted on in the other folds
+        assert sum(len(t) for _, t in fit) + sum(len(t) for _, t in test) == sum(len(t) for _, t in long)
+    assert sorted(n for _, test in four_folds for n, _ in test) == sorted(
+        f"d{i}[part {j}/4]" for i in range(2) for j in range(1, 5))
 
 
 def test_a_torque_driven_model_runs_in_the_fleet_as_in_detect(i3_trace, tmp_path):

@@ -36,25 +36,49 @@ WARMUP_S = 1.0
 MIN_DRIVES_TO_ALTERNATE = 6
 #: the shortest fold worth fitting (seconds of driving)
 MIN_FOLD_S = 300.0
+#: how many folds by default (``vids train``'s setting ``cross_folds``)
+FOLDS = 2
 
 
-def folds(loaded, dt: float):
-    """Two (fit, test) folds of ``(name, trace)`` pairs, or [] when there is too little data.
+def folds(loaded, dt: float, k: int = FOLDS):
+    """Up to ``k`` (fit, test) folds of ``(name, trace)`` pairs, or [] when there is too little data.
 
-    With :data:`MIN_DRIVES_TO_ALTERNATE` drives or more, alternate drives; otherwise the first and
-    second halves of every drive, so that each fold holds every kind of driving the training has
-    (four drives of four road types split by drive would test each fold on roads it never saw)."""
+    Each test fold holds at least :data:`MIN_FOLD_S` of driving (fewer folds where the data is short; two at
+    least).  With :data:`MIN_DRIVES_TO_ALTERNATE` drives or more, whole drives, dealt out in turn; otherwise
+    the ``k`` consecutive parts of every drive, so that each fold holds every kind of driving the training has
+    (four drives of four road types split by drive would test each fold on roads it never saw).  The more
+    folds, the more of the data each fold model sees, and the closer its held-out statistics are to the final
+    model's on new drives (the bias of ``k``-fold cross-validation falls with ``k``: Hastie, Tibshirani &
+    Friedman, *The Elements of Statistical Learning*, 2nd ed., 7.10.1).
+
+    >>> import pandas as pd
+    >>> drives = [(f"d{i}", pd.DataFrame({"t": np.arange(6000) * 0.05})) for i in range(4)]
+    >>> fit, test = folds(drives, 0.05, k=2)[0]
+    >>> [name for name, _ in fit], len(test[0][1])
+    (['d0[part 1/2]', 'd1[part 1/2]', 'd2[part 1/2]', 'd3[part 1/2]'], 3000)
+    >>> len(folds(drives, 0.05, k=4)), len(folds(drives, 0.05, k=8))  # 1200 s in all: four of 300 s at most
+    (4, 4)
+    >>> folds(drives[:1], 0.05, k=4)  # 300 s: too little for two folds
+    []
+    """
+    total = sum(len(tr) for _, tr in loaded) * dt
+    k = min(int(k), int(total // MIN_FOLD_S + 1e-9))
     if len(loaded) >= MIN_DRIVES_TO_ALTERNATE:
-        a, b = loaded[0::2], loaded[1::2]
-    else:
-        a, b = [], []
-        for name, tr in loaded:
-            half = len(tr) // 2
-            a.append((name + "[first half]", tr.iloc[:half].reset_index(drop=True)))
-            b.append((name + "[second half]", tr.iloc[half:].reset_index(drop=True)))
-    if min(sum(len(t) for _, t in f) for f in (a, b)) * dt < MIN_FOLD_S:
+        k = min(k, len(loaded))
+    if k < 2:
         return []
-    return [(a, b), (b, a)]
+    if len(loaded) >= MIN_DRIVES_TO_ALTERNATE:
+        parts = [loaded[j::k] for j in range(k)]
+    else:
+        parts = [[] for _ in range(k)]
+        for name, tr in loaded:
+            edges = np.linspace(0, len(tr), k + 1).round().astype(int)
+            for j in range(k):
+                parts[j].append((f"{name}[part {j + 1}/{k}]", tr.iloc[edges[j]:edges[j + 1]].reset_index(drop=True)))
+    if min(sum(len(t) for _, t in f) for f in parts) * dt < MIN_FOLD_S:
+        return []
+    order = [(j + 1) % k for j in range(k)]  # k = 2: (first, second), (second, first), as before k was a setting
+    return [([p for i, part in enumerate(parts) if i != j for p in part], parts[j]) for j in order]
 
 
 def _pieces(trace, dt):
@@ -101,12 +125,12 @@ def held_out_statistics(sub, tests, dt: float):
     return stats
 
 
-def cross_calibrated(model, loaded, train_fold, say=lambda msg: None):
+def cross_calibrated(model, loaded, train_fold, say=lambda msg: None, k: int = FOLDS):
     """``model`` with each threshold raised to its held-out calibration (module docstring).
 
     ``train_fold(traces)`` trains a model with the same settings on a fold (without cross-fitting)."""
     dt = model.sample_interval
-    pairs = folds(loaded, dt)
+    pairs = folds(loaded, dt, k)
     # folds of whole drives are the honest test of new drives: trusted in full; folds of half drives
     # may extrapolate (each half model sees half of every road), so their raise is capped
     raise_cap = np.inf if len(loaded) >= MIN_DRIVES_TO_ALTERNATE else MAX_RAISE

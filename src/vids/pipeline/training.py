@@ -80,6 +80,7 @@ _KEYS = {
     "s_rate": ("adapt", "s_rate"), "grad_clip": ("adapt", "grad_clip"),
     "alpha": ("points", "alpha"), "beta": ("points", "beta"), "kappa": ("points", "kappa"),
     "max_gap": ("max_gap", None), "window_s": ("window_s", None), "cross_calibrate": ("cross_calibrate", None),
+    "cross_folds": ("cross_calibrate", None),
     "response": ("response", "enabled"), "response_drift": ("response", "drift"),
     "response_tau": ("response", "tau"), "response_gate": ("response", "gate"),
     "response_headroom": ("response", "headroom"), "response_hidden": ("response", "hidden"),
@@ -369,10 +370,11 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
     if settings.get("coverage_abstain"):  # the pedal-based tests abstain where the models would extrapolate
         model = replace(model, coverage_gaps=cover.ranges())
     if settings.get("cross_calibrate"):
-        from vids.pipeline.crosscal import cross_calibrated
+        from vids.pipeline.crosscal import FOLDS, cross_calibrated
 
         fold_config = {**config, "cross_calibrate": False, "response_cross_fit": False}
-        model = cross_calibrated(model, loaded, lambda trs: train(trs, seed, False, profile, **fold_config), say)
+        model = cross_calibrated(model, loaded, lambda trs: train(trs, seed, False, profile, **fold_config), say,
+                                 k=settings.get("cross_folds", FOLDS))
     # on the final thresholds (vids.detect.joint); both models' tests must be there, or its statistic is always 0
     if settings.get("joint") and model.response is not None and np.isfinite(model.page_threshold()):
         model = replace(model, joint_level=JOINT_LEVEL)
