@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/real_data_i3.py [--data ../shared/data/tum-i3] [--profile robust] [--train A01,...]
+    python benchmarks/real_data_i3.py [--data ../shared/data/tum-i3] [--profile robust] [--train A01,...] [--set KEY=VALUE]
 
 Each trip is ingested with the built-in ``bmw-i3`` mapping (throttle, speed, accel, and the
 optional motor torque and regeneration, no brake, steering or yaw rate), the model is trained at
@@ -49,7 +49,19 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", default="robust")
     ap.add_argument("--train", default="A01,A02,A03,A04,A05,A06")
     ap.add_argument("-o", "--output", default=None, help="write the results as JSON here")
+    ap.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                    help="a training option over the profile's, VALUE as JSON (e.g. --set cross_folds=4); repeatable")
     args = ap.parse_args(argv)
+    options = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            sep = ""
+        if not sep or not key:
+            print(f"real_data_i3.py: --set {item}: expected KEY=VALUE, VALUE as JSON", file=sys.stderr)
+            return 2
     files = sorted(Path(args.data).glob("Trip*.csv.gz"))
     if not files:
         print(f"no Trip*.csv.gz in {args.data}", file=sys.stderr)
@@ -58,10 +70,10 @@ def main(argv=None) -> int:
     train_ids = [s.strip() for s in args.train.split(",")]
     test_ids = [k for k in trips if k not in train_ids]
     t0 = time.perf_counter()
-    model = vids.train([trips[k] for k in train_ids], profile=args.profile)
+    model = vids.train([trips[k] for k in train_ids], profile=args.profile, **options)
     train_s = time.perf_counter() - t0
     hours = sum(len(trips[k]) for k in train_ids) * model.sample_interval / 3600
-    res = {"profile": args.profile, "train": train_ids, "test": test_ids, "train_hours": hours,
+    res = {"profile": args.profile, "options": options, "train": train_ids, "test": test_ids, "train_hours": hours,
            "train_seconds": train_s, "channels": list(model.channels), "rate_hz": model.sample_rate}
     fa, fa_h, per_trip = 0, 0.0, {}
     for k in test_ids:

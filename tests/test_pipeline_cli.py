@@ -94,3 +94,22 @@ def test_training_advice_by_minutes_of_driving():
     assert "calibrated for 1 false alarm(s)/h" in training_advice(5.0, hourly)
     assert training_advice(MIN_MINUTES, hourly).startswith("note: 30.0 min") and "Round 14" in training_advice(45.0, hourly)
     assert training_advice(GOOD_MINUTES, hourly) is None and training_advice(600.0, "0.01 per sample") is None
+
+
+def test_train_cross_folds(tmp_path, capsys):
+    paths = []
+    for s in (1, 2):  # 640 s in all: room for two folds of 300 s, not for the three asked for
+        p = tmp_path / f"d{s}.csv"
+        write_trace(drive(320.0, seed=60 + s), p)
+        paths.append(str(p))
+    out_model = tmp_path / "m.vids"
+    assert main(["train", *paths, "-o", str(out_model), "--epochs", "5", "--cross-folds", "3"]) == 0
+    from vids.pipeline.modelfile import load_model
+
+    m = load_model(out_model)
+    assert m.training["cross_fitted"] and m.training["cross_folds"] == 2
+    capsys.readouterr()
+    assert main(["train", *paths, "-o", str(tmp_path / "bad.vids"), "--cross-folds", "1"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cross_folds must be an integer of at least 2" in err[0]
+    assert not (tmp_path / "bad.vids").exists()

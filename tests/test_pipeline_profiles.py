@@ -77,6 +77,8 @@ def test_keywords_override_the_profile(tmp_path):
     ({"gate_release": 0.0}, "gate_release must be positive"),
     ({"false_alarms_per_hour": 0.0}, "false alarms per hour must be positive"),
     ({"window": 1}, "at least 2 samples"),
+    ({"cross_folds": 1}, "cross_folds must be an integer of at least 2"),
+    ({"cross_folds": 2.5}, "cross_folds must be an integer of at least 2"),
 ])
 def test_bad_options_are_spec_errors(config, message):
     with pytest.raises(SpecError, match=message):

@@ -55,6 +55,10 @@ def register(subparsers, name: str) -> None:
                    help="longest interval bridged by predict-only steps (default 1 s; longer ones re-initialise)")
     p.add_argument("--adapt-learning-rate", type=float, default=None, metavar="LR",
                    help="online adaptation rate of the MLP (paper 1e-3, robust 1e-4; 0 = frozen)")
+    p.add_argument("--cross-folds", type=int, default=None, metavar="K",
+                   help="folds of the cross-fitted calibration: each fold model is trained on the other K-1 and "
+                        "tested on its own (default 2; fewer where a fold would hold under 5 min of driving; 4 found "
+                        "more blocked pedals and raised twice the false alarms on new cars, docs/results.md)")
     p.add_argument("--page-drift", type=float, default=None, metavar="NU",
                    help="drift of the Page CUSUM on the acceleration innovation, 0 = off (robust 0.2)")
     from vids.pipeline.profiles import PROFILES
@@ -108,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
                                 ("false_alarm_rate", args.false_alarm_rate),
                                 ("false_alarms_per_hour", args.false_alarms_per_hour),
                                 ("gamma", args.gamma), ("gate", args.gate), ("max_gap", args.max_gap),
-                                ("adapt_learning_rate", args.adapt_learning_rate), ("page_drift", args.page_drift))
+                                ("adapt_learning_rate", args.adapt_learning_rate), ("page_drift", args.page_drift),
+                                ("cross_folds", args.cross_folds))
               if v is not None}
     for key in SWITCHES:
         if getattr(args, key) is not None:

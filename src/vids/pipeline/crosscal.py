@@ -4,13 +4,13 @@ A model looks better on the drives it was fitted on than on new ones, so a
 threshold calibrated on its own training drives is optimistic: on the TUM i3
 drives the robust profile's own calibration for 1 false alarm per hour gave
 tens per hour on held-out trips (docs/real-data.md).  Cross-fitting removes the
-optimism: the training drives are split into two folds (alternate drives when there
-are six or more; otherwise the halves of every drive), a model is trained on each fold *with the same
-settings* and its test statistics are computed on the other fold, and every
+optimism: the training drives are split into :data:`FOLDS` folds (whole drives dealt out in turn when there
+are six or more; otherwise the consecutive parts of every drive, :func:`folds`), a model is trained on the other
+folds of each *with the same settings* and its test statistics are computed on that fold, and every
 threshold (the window test's ``t1``, the response tests' ``h``, and those of the alarm tests that say how:
 the Page test's ``h``, :mod:`vids.pipeline.alarms`) is calibrated by the same false-alarms-per-hour rule on those held-out
-statistics.  The final model, trained on everything, keeps for each test the
-larger of its own and the held-out threshold (with half-drive folds, the latter
+statistics: every training sample is held out once.  The final model, trained on everything, keeps for each test the
+larger of its own and the held-out threshold (with folds of parts of drives, the latter
 counted up to :data:`MAX_RAISE` times the former); both calibrations are recorded in
 ``model.training["calibration"]``.
 """
@@ -26,17 +26,19 @@ from vids.detect.cusum import alarm_margin
 from vids.model.features import attack_free_pieces
 from vids.pipeline.alarms import active
 
-#: a held-out threshold counts up to this multiple of the model's own: a fold model trained on half the
-#: data can extrapolate wildly on the other half (a learned response far outside its envelope), which
+#: a held-out threshold counts up to this multiple of the model's own: a fold model trained on parts of the
+#: drives can extrapolate wildly on the part it did not see (a learned response far outside its envelope), which
 #: says more about the fold than about the final model
 MAX_RAISE = 3.0
 #: seconds after each segment's start left out (the filter settling)
 WARMUP_S = 1.0
-#: from this many training drives on, folds alternate drives (else: halves of every drive)
+#: from this many training drives on, folds are whole drives (else: parts of every drive)
 MIN_DRIVES_TO_ALTERNATE = 6
 #: the shortest fold worth fitting (seconds of driving)
 MIN_FOLD_S = 300.0
-#: how many folds by default (``vids train``'s setting ``cross_folds``)
+#: how many folds by default (``vids train``'s setting ``cross_folds``).  Four (each fold model sees three quarters
+#: of the data, not half) found 1.2 % more of the actuator DoS pulses on thirty new cars and doubled their false
+#: alarms (6 -> 13 in 30 h; docs/results.md, "Round 18"): two stays
 FOLDS = 2
 
 
@@ -179,10 +181,11 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None, k: int = F
         # its held-out calibration is trusted in full
         cap = np.inf if name in ("blocked", "weak") else raise_cap
         out = replace(out, **{name + "_threshold": float(max(own, min(cal.threshold, cap * own)))})
-    say("cross-fitted thresholds: " + ", ".join(
+    say(f"cross-fitted thresholds ({len(pairs)} folds): " + ", ".join(
         f"{m} t1 {f.threshold:.4g}" + (f" page {out.page_threshold(m):.4g}" if "page" in out.alarm_tests else "")
         for m, f in out.methods.items()) + (f", response {out.response_threshold:.4g}" if out.response else "")
         + (f", lateral {out.lateral_threshold:.4g}" if out.lateral else "")
         + (f", blocked {out.blocked_threshold:.4g}" if np.isfinite(out.blocked_threshold) else "")
         + (f", weak {out.weak_threshold:.4g}" if np.isfinite(out.weak_threshold) else ""))
-    return replace(out, training={**model.training, "calibration": record, "cross_fitted": True})
+    return replace(out, training={**model.training, "calibration": record, "cross_fitted": True,
+                                  "cross_folds": len(pairs)})

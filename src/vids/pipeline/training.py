@@ -95,6 +95,17 @@ _KEYS = {
 }
 
 
+def _folds_problem(k) -> str | None:
+    """Why ``cross_folds`` = ``k`` cannot run (None: it can, or it is not set).
+
+    >>> _folds_problem(4) is None, _folds_problem(1)
+    (True, 'cross_folds must be an integer of at least 2 (each fold model is tested on one fold), got 1')
+    """
+    if k is None or (isinstance(k, int) and not isinstance(k, bool) and k >= 2):
+        return None
+    return f"cross_folds must be an integer of at least 2 (each fold model is tested on one fold), got {k!r}"
+
+
 def _configs(config: dict):
     groups = {"mlp": MlpConfig(), "detector": DetectorConfig(), "adapt": AdaptConfig(), "points": MerwePoints(3),
               "gating": GatingConfig(), "response": ResponseConfig()}
@@ -114,7 +125,8 @@ def _configs(config: dict):
                 groups[group] = replace(groups[group], **{name: value})
             except (TypeError, ValueError) as exc:
                 raise SpecError(f"training option {key}: {exc}") from None
-    problems = [groups["response"].problem()] + [test.settings_problem(config) for test in ALARM_TESTS.values()]
+    problems = [groups["response"].problem(), _folds_problem(config.get("cross_folds"))]
+    problems += [test.settings_problem(config) for test in ALARM_TESTS.values()]
     for problem in problems:
         if problem:
             raise SpecError(f"training option: {problem}")
