@@ -17,7 +17,7 @@ DT = 0.05
 def _run(speed, throttle, accel, limit):
     hit = np.zeros(len(speed), np.bool_)
     still_run(still_state(), speed, throttle, accel, np.r_[True, np.zeros(len(speed) - 1, np.bool_)],
-              still_sizes(DT), limit, np.inf, hit)
+              still_sizes(DT), limit, np.inf, np.inf, hit)
     return hit
 
 
@@ -34,7 +34,7 @@ def test_a_step_beyond_the_limit_alarms_once_it_has_persisted_until_the_car_move
     hit = _run(speed, np.zeros(n), accel, limit)
     d = np.empty(n)
     still_statistics(still_state(), speed, np.zeros(n), accel, np.r_[True, np.zeros(n - 1, np.bool_)],
-                     still_sizes(DT), d, np.empty(n))
+                     still_sizes(DT), d, np.empty(n), np.zeros(n, np.bool_))
     assert hit.tolist() == (np.nan_to_num(d) > limit).tolist()  # the alarm is the statistic over its limit
     assert not hit[:max(onset, first)].any() and not hit[n - 5:].any()
     assert not hit[:onset + window - 1].any()  # it must persist
@@ -115,11 +115,27 @@ def test_calibration_and_the_model_file(model, tmp_path):
     assert vids.load_model(tmp_path / "m.vids").alarm_tests["still"] == {"limit": 0.4, "seconds": 60.0}
 
 
-def _implied_run(speed, throttle, accel, implied_limit):
+def _implied_run(speed, throttle, accel, implied_limit, released_limit=None):
     hit = np.zeros(len(speed), np.bool_)
     still_run(still_state(), speed, throttle, accel, np.r_[True, np.zeros(len(speed) - 1, np.bool_)],
-              still_sizes(DT), np.inf, implied_limit, hit)
+              still_sizes(DT), np.inf, implied_limit, implied_limit if released_limit is None else released_limit, hit)
     return hit
+
+
+def test_with_the_accelerator_released_since_the_level_the_implied_speed_has_its_own_limit():
+    n = 120
+    accel = np.full(n, 0.4)  # held on a slope
+    accel[60:80] = 0.0  # the reading zeroed for 1 s: the car would be rolling back at 0.4 m/s^2
+    throttle = np.zeros(n)
+    assert not _implied_run(np.zeros(n), throttle, accel, 0.8).any()  # under the launch's limit
+    hit = _implied_run(np.zeros(n), throttle, accel, 0.8, 0.2)
+    assert not hit[:60].any() and hit[75:80].all()  # over the held car's limit after about 0.6 s
+    throttle[40:45] = 0.3  # pressed after the level was taken: a launch may follow, the wider limit
+    assert not _implied_run(np.zeros(n), throttle, accel, 0.8, 0.2).any()
+    u, pressed = np.empty(n), np.zeros(n, np.bool_)
+    still_statistics(still_state(), np.zeros(n), throttle, accel, np.r_[True, np.zeros(n - 1, np.bool_)],
+                     still_sizes(DT), np.empty(n), u, pressed)
+    assert not pressed[:40].any() and pressed[40:].all()
 
 
 def test_a_speed_reading_frozen_at_zero_while_the_car_moves_off_contradicts_the_accelerometer():
@@ -158,3 +174,5 @@ def test_a_frozen_zero_speed_at_a_simulated_launch_is_caught_streaming_as_in_bat
     assert [s.suspect for s in stream] == batch["suspect"].tolist()
     assert StillTest().problem({"limit": 0.4, "seconds": 60.0}) is None  # files from before the implied speed
     assert StillTest().problem({"limit": 0.4, "seconds": 60.0, "implied": -1.0}) is not None
+    assert StillTest().problem({"limit": 0.4, "seconds": 60.0, "implied": 0.8, "implied_released": 0.3}) is None
+    assert StillTest().problem({"limit": 0.4, "seconds": 60.0, "implied": 0.8, "implied_released": "x"}) is not None

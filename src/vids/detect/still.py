@@ -39,7 +39,12 @@ not seen yet is within the floor -- the accelerometer beyond the level integrate
     \qquad U = H \max |u| + z\, \sigma_a \tau / \sqrt{n_L}
 
 (leaky with :math:`\tau` = :data:`IMPLIED_TAU_S`, so that the level's own error cannot build up over a long
-stop: at most :math:`\tau` times it).  It sees a speed reading frozen at 0 while the car moves off, which
+stop: at most :math:`\tau` times it).  Two limits: :math:`U` over the whole stop, and :math:`U_0` (the same rule over the samples
+of the training stops whose accelerator stayed released since the level was taken) while it stays
+released.  A pressed accelerator may be moving the car off before the wheel-speed sensor reports it, and
+those launches set :math:`U`; a car whose accelerator stayed released is held, and an accelerometer zeroed
+there (reading 0 on a slope) implies that it rolls at the slope's share of gravity (on the i3's stops the
+largest implied speed was 0.15-0.18 m/s with the accelerator released, 0.35-0.42 m/s with it pressed).  It sees a speed reading frozen at 0 while the car moves off, which
 nothing else below walking pace does, and an accelerometer bias at a stop.  A stop whose accelerator is
 pressed before the level is taken gets no implied speed.
 
@@ -55,7 +60,7 @@ A car standing still at 20 Hz on a 3 % slope (0.3 m/s^2), its accelerometer bias
 >>> accel = np.full(n, 0.3); accel[50:] += 0.8
 >>> hit = np.zeros(n, np.bool_)
 >>> still_run(still_state(), np.zeros(n), np.zeros(n), accel, np.r_[True, np.zeros(n - 1, np.bool_)],
-...           still_sizes(0.05), 0.4, np.inf, hit)
+...           still_sizes(0.05), 0.4, np.inf, np.inf, hit)
 >>> int(hit[:59].sum()), int(hit[59:].sum())
 (0, 21)
 """
@@ -92,8 +97,8 @@ MAX_WINDOW = 64
 #: the window of :math:`x`
 STILL_SIZE = 5 + MAX_WINDOW
 #: then the implied speed: samples the reading has been 0 (-1: not), level sum, level count, no level for this
-#: stop (1), the integral
-IMPLIED_SIZE = 5
+#: stop (1), the integral, the accelerator pressed since the level was taken (1)
+IMPLIED_SIZE = 6
 STATE_SIZE = STILL_SIZE + IMPLIED_SIZE
 
 
@@ -163,38 +168,44 @@ def implied_step(st, speed, throttle, accel, sizes, reset):
         st[1] += accel
         st[2] += 1.0
         return math.nan
+    if not (throttle <= PEDAL_REST):
+        st[5] = 1.0  # a launch the wheel-speed sensor has not seen yet: the wider limit for the rest of the stop
     st[4] = sizes[3] * st[4] + (accel - st[1] / st[2]) * sizes[4]
     return abs(st[4])
 
 
 @njit(cache=True, error_model="numpy")
-def still_alarm(st, speed, throttle, accel, sizes, limit, implied_limit, reset):
+def still_alarm(st, speed, throttle, accel, sizes, limit, implied_limit, released_limit, reset):
     """One sample of both statistics: the suspect bitmask of :mod:`vids.detect.isolate` (0: no alarm) -- the
     accelerometer where it reads beyond the slope, the speed or the accelerometer where they disagree on the
-    implied speed (a speed reading frozen at 0 or a biased accelerometer: the test cannot tell which)."""
+    implied speed (a speed reading frozen at 0 or a biased accelerometer: the test cannot tell which), against
+    ``released_limit`` while the accelerator has stayed released since the level was taken."""
     d = still_step(st[:STILL_SIZE], speed, throttle, accel, sizes, reset)
     u = implied_step(st[STILL_SIZE:], speed, throttle, accel, sizes, reset)
     code = 0
     if d > limit:
         code |= ACCEL
-    if u > implied_limit:
+    if u > (implied_limit if st[STILL_SIZE + 5] != 0.0 else released_limit):
         code |= ACCEL | SPEED
     return code
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def still_run(st, speed, throttle, accel, resets, sizes, limit, implied_limit, out):
+def still_run(st, speed, throttle, accel, resets, sizes, limit, implied_limit, released_limit, out):
     """:func:`still_alarm` over a trace into ``out`` (its suspect codes; bools: where it alarms)."""
     for k in range(speed.shape[0]):
-        out[k] = still_alarm(st, speed[k], throttle[k], accel[k], sizes, limit, implied_limit, resets[k])
+        out[k] = still_alarm(st, speed[k], throttle[k], accel[k], sizes, limit, implied_limit, released_limit,
+                             resets[k])
 
 
 @njit(cache=True, error_model="numpy")
-def still_statistics(st, speed, throttle, accel, resets, sizes, d, u):
-    """:math:`d_k` and :math:`|u_k|` over a trace into ``d`` and ``u`` (NaN where there is none)."""
+def still_statistics(st, speed, throttle, accel, resets, sizes, d, u, pressed):
+    """:math:`d_k` and :math:`|u_k|` over a trace into ``d`` and ``u`` (NaN where there is none), and whether the
+    accelerator was pressed since the level was taken into ``pressed``."""
     for k in range(speed.shape[0]):
         d[k] = still_step(st[:STILL_SIZE], speed[k], throttle[k], accel[k], sizes, resets[k])
         u[k] = implied_step(st[STILL_SIZE:], speed[k], throttle[k], accel[k], sizes, resets[k])
+        pressed[k] = st[STILL_SIZE + 5] != 0.0
 
 
 def _arrays(trace):
@@ -213,14 +224,16 @@ class StillTest(Defaults):
     def calibrate(self, data) -> dict:
         """:math:`L` of the module docstring from the attack-free training drives."""
         sizes = still_sizes(data.dt)
-        ds, us = [], []
+        ds, us, rs = [], [], []
         for seg, resets, _ in data.segments(0.0):
-            d, u = np.empty(len(seg)), np.empty(len(seg))
-            still_statistics(still_state(), *_arrays(seg), resets, sizes, d, u)
+            d, u, pressed = np.empty(len(seg)), np.empty(len(seg)), np.zeros(len(seg), np.bool_)
+            still_statistics(still_state(), *_arrays(seg), resets, sizes, d, u, pressed)
             ds.append(d[np.isfinite(d)])
             us.append(u[np.isfinite(u)])
+            rs.append(u[np.isfinite(u) & ~pressed])
         d = np.concatenate(ds) if ds else np.zeros(0)
         u = np.concatenate(us) if us else np.zeros(0)
+        r = np.concatenate(rs) if rs else np.zeros(0)
         seconds = float(len(d) * data.dt)
         sigma = float(np.sqrt(data.model.methods["ukf-mlp"].measurement_noise[2, 2]))
         noise = NOISE_Z * sigma * math.sqrt(1.0 / sizes[2] + 1.0 / sizes[1])
@@ -228,24 +241,31 @@ class StillTest(Defaults):
         largest_u = float(u.max()) if len(u) else None
         on = seconds >= MIN_STILL_S
         limit = HEADROOM * largest + noise if on else 0.0
-        implied = HEADROOM * largest_u + NOISE_Z * sigma * IMPLIED_TAU_S / math.sqrt(sizes[1]) if on else 0.0
+        u_noise = NOISE_Z * sigma * IMPLIED_TAU_S / math.sqrt(sizes[1])
+        implied = HEADROOM * largest_u + u_noise if on else 0.0
+        largest_r = float(r.max()) if len(r) else None
+        released = min(HEADROOM * largest_r + u_noise, implied) if on and largest_r is not None else implied
         data.record["ukf-mlp/still"] = {"seconds": seconds, "largest": largest, "headroom": HEADROOM,
                                         "noise_sigma": sigma, "noise_z": NOISE_Z, "limit": limit,
-                                        "largest_implied": largest_u, "implied": implied}
-        return {"limit": limit, "seconds": seconds, "implied": implied}
+                                        "largest_implied": largest_u, "implied": implied,
+                                        "largest_implied_released": largest_r, "implied_released": released}
+        return {"limit": limit, "seconds": seconds, "implied": implied, "implied_released": released}
 
     def problem(self, params) -> str | None:
-        ok = isinstance(params, dict) and set(params) in ({"limit", "seconds"}, {"limit", "seconds", "implied"})
-        vals = [params.get(k, 0.0) for k in ("limit", "seconds", "implied")] if ok else []
+        ok = isinstance(params, dict) and set(params) in (
+            {"limit", "seconds"}, {"limit", "seconds", "implied"}, {"limit", "seconds", "implied", "implied_released"})
+        vals = [params.get(k, 0.0) for k in ("limit", "seconds", "implied", "implied_released")] if ok else []
         if not ok or not all(is_number(v) and v >= 0 for v in vals):
-            return (f"the still test takes a limit (m/s^2, 0 or more), the seconds of stillness and an implied-speed "
-                    f"limit (m/s, 0 or more), got {params!r}")
+            return (f"the still test takes a limit (m/s^2, 0 or more), the seconds of stillness and implied-speed "
+                    f"limits (m/s, 0 or more: with the accelerator pressed, and released), got {params!r}")
         return None
 
     @staticmethod
     def _settings(model, params):
         lim, imp = float(params["limit"]), float(params.get("implied", 0.0))
-        return still_sizes(model.sample_interval), (lim if lim > 0.0 else np.inf), (imp if imp > 0.0 else np.inf)
+        rel = float(params.get("implied_released", imp))  # files from before it: one limit for both
+        return (still_sizes(model.sample_interval), (lim if lim > 0.0 else np.inf), (imp if imp > 0.0 else np.inf),
+                (rel if rel > 0.0 else np.inf))
 
     def run(self, model, params, trace, out, evidence) -> AlarmResult:
         from vids.pipeline.kernel import O_RESET
@@ -261,7 +281,9 @@ class StillTest(Defaults):
     def summary(self, params) -> str:
         if params["limit"] <= 0:
             return f"still test: off (the training drives stand still {params['seconds']:.0f} s, under {MIN_STILL_S:g})"
-        return (f"still test: limit {params['limit']:.3g} m/s^2, implied speed {params.get('implied', 0.0):.3g} m/s "
+        imp = params.get("implied", 0.0)
+        return (f"still test: limit {params['limit']:.3g} m/s^2, implied speed {imp:.3g} m/s "
+                f"({params.get('implied_released', imp):.3g} with the accelerator released) "
                 f"({params['seconds']:.0f} s still)")
 
 
@@ -271,8 +293,8 @@ class StillStream:
     statistic = 0.0
     suspect = 0
 
-    def __init__(self, sizes, limit, implied):
-        self._args = (sizes, limit, implied)
+    def __init__(self, sizes, limit, implied, released):
+        self._args = (sizes, limit, implied, released)
         self._state = still_state()
 
     def reset(self) -> None:
