@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from _options import training_options
 from vids.errors import SpecError
 from vids.report.vehicles import blame_markdown
 from vids.simulate.params import SensorParams, VehicleParams
@@ -203,15 +204,7 @@ def main() -> None:
     ap.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                     help="a training option over the default's, VALUE as JSON (e.g. --set page_drift=0.3); repeatable")
     args = ap.parse_args()
-    options = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        try:
-            options[key] = json.loads(value) if sep else None
-        except json.JSONDecodeError:
-            raise SystemExit(f"heldout_vehicles.py: --set {item}: VALUE must be JSON (a number, true, a list)") from None
-        if not sep or not key:
-            raise SystemExit(f"heldout_vehicles.py: --set {item}: expected KEY=VALUE")
+    options = training_options(args.set, ap)
     if args.from_json:
         with open(args.from_json) as fh:
             print(markdown(json.load(fh)))

@@ -39,6 +39,7 @@ ATTACKS = {
 
 def main(argv=None) -> int:
     import vids
+    from _options import training_options
     from vids.attack import apply_attacks, parse_attack
     from vids.evaluate.events import false_alarms
     from vids.report.vehicles import score
@@ -52,16 +53,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                     help="a training option over the profile's, VALUE as JSON (e.g. --set cross_folds=4); repeatable")
     args = ap.parse_args(argv)
-    options = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        try:
-            options[key] = json.loads(value)
-        except json.JSONDecodeError:
-            sep = ""
-        if not sep or not key:
-            print(f"real_data_i3.py: --set {item}: expected KEY=VALUE, VALUE as JSON", file=sys.stderr)
-            return 2
+    options = training_options(args.set, ap)
     files = sorted(Path(args.data).glob("Trip*.csv.gz"))
     if not files:
         print(f"no Trip*.csv.gz in {args.data}", file=sys.stderr)

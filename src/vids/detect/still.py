@@ -39,12 +39,13 @@ not seen yet is within the floor -- the accelerometer beyond the level integrate
     \qquad U = H \max |u| + z\, \sigma_a \tau / \sqrt{n_L}
 
 (leaky with :math:`\tau` = :data:`IMPLIED_TAU_S`, so that the level's own error cannot build up over a long
-stop: at most :math:`\tau` times it).  Two limits: :math:`U` over the whole stop, and :math:`U_0` (the same rule over the samples
-of the training stops whose accelerator stayed released since the level was taken) while it stays
-released.  A pressed accelerator may be moving the car off before the wheel-speed sensor reports it, and
-those launches set :math:`U`; a car whose accelerator stayed released is held, and an accelerometer zeroed
+stop: at most :math:`\tau` times it).  Two limits: :math:`U` over the whole stop, and :math:`U_0` (the same
+rule over the samples of the training stops whose accelerator stayed released since the level was taken) while
+it stays released.  A pressed accelerator may be moving the car off before the wheel-speed sensor reports it,
+and those launches set :math:`U`; a car whose accelerator stayed released is held, and an accelerometer zeroed
 there (reading 0 on a slope) implies that it rolls at the slope's share of gravity (on the i3's stops the
-largest implied speed was 0.15-0.18 m/s with the accelerator released, 0.35-0.42 m/s with it pressed).  It sees a speed reading frozen at 0 while the car moves off, which
+largest implied speed was 0.15-0.18 m/s with the accelerator released, 0.35-0.42 m/s with it pressed).  It
+sees a speed reading frozen at 0 while the car moves off, which
 nothing else below walking pace does, and an accelerometer bias at a stop.  A stop whose accelerator is
 pressed before the level is taken gets no implied speed.
 

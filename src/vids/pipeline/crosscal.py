@@ -9,8 +9,8 @@ are six or more; otherwise the consecutive parts of every drive, :func:`folds`),
 folds of each *with the same settings* and its test statistics are computed on that fold, and every
 threshold (the window test's ``t1``, the response tests' ``h``, and those of the alarm tests that say how:
 the Page test's ``h``, :mod:`vids.pipeline.alarms`) is calibrated by the same false-alarms-per-hour rule on those held-out
-statistics: every training sample is held out once.  The final model, trained on everything, keeps for each test the
-larger of its own and the held-out threshold (with folds of parts of drives, the latter
+statistics: every training sample is held out once.  The final model, trained on everything, keeps for each
+test the larger of its own and the held-out threshold (with folds of parts of drives, the latter
 counted up to :data:`MAX_RAISE` times the former); both calibrations are recorded in
 ``model.training["calibration"]``.
 """
@@ -36,9 +36,9 @@ WARMUP_S = 1.0
 MIN_DRIVES_TO_ALTERNATE = 6
 #: the shortest fold worth fitting (seconds of driving)
 MIN_FOLD_S = 300.0
-#: how many folds by default (``vids train``'s setting ``cross_folds``).  Four (each fold model sees three quarters
-#: of the data, not half) found 1.2 % more of the actuator DoS pulses on thirty new cars and doubled their false
-#: alarms (6 -> 13 in 30 h; docs/results.md, "Round 18"): two stays
+#: how many folds by default (``vids train``'s setting ``cross_folds``).  Four (each fold model sees three
+#: quarters of the data, not half) found 1.2 percentage points more of the actuator DoS pulses on thirty new cars
+#: and doubled their false alarms (6 -> 13 in 30 h; docs/results.md, "Round 18"): two stays
 FOLDS = 2
 
 
@@ -63,13 +63,11 @@ def folds(loaded, dt: float, k: int = FOLDS):
     >>> folds(drives[:1], 0.05, k=4)  # 300 s: too little for two folds
     []
     """
-    total = sum(len(tr) for _, tr in loaded) * dt
-    k = min(int(k), int(total // MIN_FOLD_S + 1e-9))
-    if len(loaded) >= MIN_DRIVES_TO_ALTERNATE:
-        k = min(k, len(loaded))
+    whole = len(loaded) >= MIN_DRIVES_TO_ALTERNATE
+    k = min(int(k), int(sum(len(tr) for _, tr in loaded) * dt // MIN_FOLD_S), len(loaded) if whole else int(k))
     if k < 2:
         return []
-    if len(loaded) >= MIN_DRIVES_TO_ALTERNATE:
+    if whole:
         parts = [loaded[j::k] for j in range(k)]
     else:
         parts = [[] for _ in range(k)]
@@ -133,8 +131,8 @@ def cross_calibrated(model, loaded, train_fold, say=lambda msg: None, k: int = F
     ``train_fold(traces)`` trains a model with the same settings on a fold (without cross-fitting)."""
     dt = model.sample_interval
     pairs = folds(loaded, dt, k)
-    # folds of whole drives are the honest test of new drives: trusted in full; folds of half drives
-    # may extrapolate (each half model sees half of every road), so their raise is capped
+    # folds of whole drives are the honest test of new drives: trusted in full; folds of parts of drives
+    # may extrapolate (each fold model sees only parts of every road), so their raise is capped
     raise_cap = np.inf if len(loaded) >= MIN_DRIVES_TO_ALTERNATE else MAX_RAISE
     if not pairs:
         say("cross-fitted calibration skipped: too little training driving for two folds")
