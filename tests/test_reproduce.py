@@ -54,13 +54,14 @@ def test_results_cover_every_attack_and_variant(tiny_results):
     assert set(tiny_results["normal"]) == set(VARIANTS)
 
 
-def test_deterministic_for_a_seed(tiny_results):
-    again = run_reproduce(TINY, progress=lambda m: None)["results"]
-    assert json.dumps(_strip_timing(again), sort_keys=True, default=str) == json.dumps(
-        _strip_timing(tiny_results), sort_keys=True, default=str)
+def test_cli_quick_writes_tables_json_and_figures_and_is_deterministic(tmp_path, capsys, monkeypatch, tiny_results):
+    import vids.report
+    from vids.report import FULL, QUICK
 
-
-def test_cli_quick_writes_tables_json_and_figures(tmp_path, capsys):
+    # --quick is a smaller run of the same protocol; the CLI's files are checked on the tiny one (43 s -> 10 s)
+    assert QUICK.test_duration < FULL.test_duration and len(QUICK.test_seeds) < len(FULL.test_seeds)
+    assert QUICK.vehicles.test_duration <= FULL.vehicles.test_duration
+    monkeypatch.setattr(vids.report, "QUICK", TINY)
     out = tmp_path / "out"
     assert main(["reproduce", "--quick", "-o", str(out)]) == 0  # in process: the CLI tests run its entry point
     assert "[" in capsys.readouterr().err  # progress lines
@@ -72,6 +73,10 @@ def test_cli_quick_writes_tables_json_and_figures(tmp_path, capsys):
             png = out / f"{fig}_{name}.png"
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(results["figures"]) == 3 * len(ATTACKS)
+    # a second run of the same protocol and seed (the fixture's) gives the same results
+    del results["figures"]
+    assert json.dumps(_strip_timing(results), sort_keys=True) == json.dumps(
+        _strip_timing(json.loads(json.dumps(tiny_results, default=str))), sort_keys=True)
 
 
 def test_cli_refuses_an_unknown_vehicle_before_any_work(tmp_path, capsys):
