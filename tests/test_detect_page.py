@@ -10,7 +10,8 @@ from hypothesis.extra.numpy import arrays
 
 from _plant import simulated_robust_model
 import vids
-from vids.detect.page import CLAMP, PageConfig, page_statistic
+from vids.detect.confirm import explain_step, explained
+from vids.detect.page import CLAMP, PageConfig, PageTest, page_statistic
 from vids.errors import SpecError
 from vids.simulate import simulate
 
@@ -113,6 +114,7 @@ def test_robust_profile_has_a_calibrated_page_test(robust_model, tmp_path):
     m.save(path)
     back = vids.load_model(path)
     assert back.alarm_tests["page"] == page and back.page_threshold("kf-physics") == m.page_threshold("kf-physics")
+    assert page["explain_tau"] == 0.2 and page["headroom"] == 4.0  # the default reads what both models see
     paper = vids.train([simulate("urban", duration=120, seed=3)], seed=0, epochs=5, profile="paper")
     assert "page" not in paper.alarm_tests and "page" not in paper.detect(simulate("urban", duration=10, seed=4))
 
@@ -134,3 +136,55 @@ def test_bad_page_options_are_spec_errors():
         vids.train([simulate("urban", duration=60, seed=3)], page_drift=-1.0)
     with pytest.raises(SpecError, match="headroom"):
         vids.train([simulate("urban", duration=60, seed=3)], page_drift=0.2, page_headroom=0.5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5)), min_size=1, max_size=40), st.floats(0.05, 1.0))
+def test_the_confirmed_share_never_exceeds_either_model(pairs, alpha):
+    """|r'| <= |r|, r' has the innovation's sign, and no more of it than the response residual's recent level
+    on that side: a surplus the response model predicts (its residual 0 or the other way) adds nothing."""
+    state, e_bar = np.zeros(1), 0.0
+    for r, e in pairs:
+        x = explain_step(state, r, e, alpha, False)
+        e_bar += alpha * (e - e_bar)
+        assert state[0] == pytest.approx(e_bar, abs=1e-12)
+        assert abs(x) <= abs(r) and x * r >= 0.0
+        assert abs(x) <= max(0.0, np.sign(r) * e_bar) + 1e-12
+
+
+def test_a_launch_the_response_model_predicts_adds_nothing_a_blocked_pedal_does():
+    """Innovation +0.7 m/s^2 for 3 s (the MLP under-predicts a launch) while the response residual stays near
+    0: the sum stays at 0; both at -0.7 and -0.9 (a blocked pedal): it grows as before."""
+    n, cfg = 60, PageConfig(drift=0.2)
+    r = np.zeros((n, 3))
+    r[:, 2] = 0.7
+    quiet = np.random.default_rng(3).normal(0.0, 0.05, n)
+    resets = np.zeros(n, bool)
+    assert page_statistic(r, resets, cfg)[-1] == pytest.approx(n * 0.5)
+    assert page_statistic(explained(r, quiet, resets, 0.2, 0.05), resets, cfg).max() == 0.0
+    blocked = -r
+    both = explained(blocked, np.full(n, -0.9), resets, 0.2, 0.05)
+    assert page_statistic(both, resets, cfg)[-1] > 0.8 * page_statistic(blocked, resets, cfg)[-1]
+
+
+def test_older_model_files_run_the_innovation_as_it_is():
+    t = PageTest()
+    old = {"drift": 0.2, "weights": [0.0, 0.0, 1.0], "headroom": 3.0,
+           "thresholds": {"ukf-mlp": 10.0, "kf-physics": 10.0}}
+    assert t.problem(old) is None and t.problem({**old, "explain_tau": 0.2}) is None
+    assert "explain tau" in t.problem({**old, "explain_tau": -1.0})
+    assert "explain_tau" in t.problem({**old, "tau": 0.2})
+    assert "explain tau" in t.settings_problem({"page_drift": 0.2, "page_explain_tau": float("nan")})
+
+
+def test_the_held_out_statistic_reads_the_confirmed_share(robust_model):
+    """The cross-fitted calibration sees the input the detector runs on (the default profile's
+    ``page_explain_tau``; batch == stream with it: the test above): not the plain innovation's sum."""
+    trace = simulate("mixed", duration=60, seed=77, attack="dos-actuator:throttle+brake@20s,period=2s,duty=0.5")
+    batch = robust_model.detect(trace)
+    resets = batch["reset"].to_numpy() != 0
+    r = batch[["r_speed", "r_yaw_rate", "r_accel"]].to_numpy()
+    plain = page_statistic(np.where(np.isfinite(r), r, 0.0), resets, PageConfig(drift=0.2))
+    ours = PageTest().held_out(robust_model, robust_model.alarm_tests["page"], batch, "ukf-mlp")
+    off = PageTest().held_out(robust_model, {**robust_model.alarm_tests["page"], "explain_tau": 0.0}, batch, "ukf-mlp")
+    assert np.array_equal(off, plain) and ours.shape == plain.shape and not np.allclose(ours, plain)

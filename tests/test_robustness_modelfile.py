@@ -258,7 +258,7 @@ def _edit(header, dotted: str, value):
     ("alarm_tests", {"step": {"threshold": -1.0}}, "step test takes one positive threshold"),
     ("alarm_tests", {"step": {"threshold": 1.0, "window": 3}}, "step test takes one positive threshold"),
     ("alarm_tests", {"step": 2.0}, "alarm test 'step'"),
-    ("alarm_tests", {"page": {"drift": 0.2}}, "Page test takes drift, weights, headroom and thresholds"),
+    ("alarm_tests", {"page": {"drift": 0.2}}, "Page test takes drift, weights, headroom, explain_tau and thresholds"),
     ("alarm_tests", {"page": {"drift": 0.2, "weights": [0, 0, 1], "headroom": 3.0,
                               "thresholds": {"ukf-mlp": 1.0}}}, "page thresholds must map"),
     ("alarm_tests", {"page": {"drift": 0.0, "weights": [0, 0, 1], "headroom": 3.0,

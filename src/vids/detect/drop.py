@@ -178,5 +178,5 @@ class DropStream:
     def reset(self) -> None:
         self._state[:] = drop_state()
 
-    def step(self, values, out, restart, abstain, r_accel) -> bool:
+    def step(self, values, out, restart, abstain, r_accel, e_response=float("nan")) -> bool:
         return bool(drop_step(self._state, values[3], values[5], *self._args, restart))

@@ -29,6 +29,10 @@ non-finite weighted residual (a missing reading) leaves them unchanged; each
 and each sum is held below :data:`CAP_FACTOR` times the alarm threshold so the
 alarm clears soon after any anomaly ends.
 
+*What the command-response model confirms* (``explain_tau`` > 0): the acceleration input is the share of the
+innovation that the command-response model's residual shares (:mod:`vids.detect.confirm`), so that a launch
+the 5-input MLP under-predicts, and the response model predicts, is not evidence.
+
 Examples
 --------
 >>> import numpy as np
@@ -52,6 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from vids.detect.confirm import explain_step, explained
 from vids.detect.seam import AlarmResult, is_number as _is_number
 
 #: the largest |w . r| one sample may add (keeps the sums finite under absurd readings)
@@ -83,6 +88,9 @@ class PageConfig:
     drift: float = 0.0
     weights: tuple = (0.0, 0.0, 1.0)
     headroom: float = 3.0
+    #: :math:`\tau_e` (s) of the command-response residual's level that weighs the acceleration innovation
+    #: (module docstring); 0: the innovation as it is
+    explain_tau: float = 0.0
 
     @property
     def enabled(self) -> bool:
@@ -97,6 +105,8 @@ class PageConfig:
             return f"page drift must be a finite number >= 0, got {self.drift!r}"
         if not (np.isfinite(self.headroom) and self.headroom >= 1):
             return f"page headroom must be a finite number >= 1, got {self.headroom!r}"
+        if not (np.isfinite(self.explain_tau) and self.explain_tau >= 0):
+            return f"page explain tau must be a finite number >= 0, got {self.explain_tau!r}"
         return None
 
 
@@ -205,7 +215,13 @@ METHODS = ("ukf-mlp", "kf-physics")
 
 
 def _config(params) -> PageConfig:
-    return PageConfig(float(params["drift"]), tuple(float(w) for w in params["weights"]), float(params["headroom"]))
+    return PageConfig(float(params["drift"]), tuple(float(w) for w in params["weights"]), float(params["headroom"]),
+                      float(params.get("explain_tau", 0.0)))  # older model files: the innovation as it is
+
+
+def _explains(cfg: PageConfig, response) -> bool:
+    """Whether the acceleration input is weighted by the command-response residuals."""
+    return cfg.explain_tau > 0.0 and response is not None
 
 
 class PageTest:
@@ -213,20 +229,22 @@ class PageTest:
 
     Parameters: ``drift``, ``weights``, ``headroom`` (:class:`PageConfig`) and ``thresholds``, the alarm
     threshold ``h`` per method.  Training options ``page_drift`` (0: off), ``page_weights`` and
-    ``page_headroom``; on wherever the drift is positive, unless the setting ``page`` switches it off.
-    It runs on the innovations the pedal-based tests see, restarts where the filter re-initialises or the
-    pedal is not in command, and reports no statistic (0) where it abstains.
+    ``page_headroom``, ``page_explain_tau``; on wherever the drift is positive, unless the setting ``page``
+    switches it off.  It runs on the innovations the pedal-based tests see (with ``explain_tau``, the share the
+    command-response residual confirms), restarts where the filter re-initialises or the pedal is not in command,
+    and reports no statistic (0) where it abstains.
     """
 
     name = "page"
     description = "the Page CUSUM on the acceleration innovation (vids.detect.page)"
     methods = METHODS
-    options = {"page_drift": 0.0, "page_weights": (0.0, 0.0, 1.0), "page_headroom": 3.0}
+    options = {"page_drift": 0.0, "page_weights": (0.0, 0.0, 1.0), "page_headroom": 3.0, "page_explain_tau": 0.0}
 
     def _settings(self, settings) -> PageConfig:
         """The :class:`PageConfig` of the training ``settings`` (TypeError or ValueError when malformed)."""
         o = {k: settings.get(k, v) for k, v in self.options.items()}
-        return PageConfig(float(o["page_drift"]), tuple(o["page_weights"]), float(o["page_headroom"]))
+        return PageConfig(float(o["page_drift"]), tuple(o["page_weights"]), float(o["page_headroom"]),
+                          float(o["page_explain_tau"]))
 
     def wanted(self, settings) -> bool:
         return bool(settings.get(self.name, True)) and self._settings(settings).enabled
@@ -234,7 +252,7 @@ class PageTest:
     def settings_problem(self, settings) -> str | None:
         """
         >>> PageTest().settings_problem({"page_drift": "x"})
-        "page drift and headroom must be numbers and page weights 3 numbers, got 'x', 3.0, (0.0, 0.0, 1.0)"
+        "page drift, headroom, explain tau must be numbers, page weights 3 numbers, got 'x', 3.0, 0.0, (0.0, 0.0, 1.0)"
         >>> PageTest().settings_problem({"page_drift": 0.2, "page_headroom": 0.5})
         'page headroom must be a finite number >= 1, got 0.5'
         """
@@ -243,33 +261,43 @@ class PageTest:
             return cfg.problem()
         except (TypeError, ValueError):
             o = [settings.get(k, v) for k, v in self.options.items()]
-            return (f"page drift and headroom must be numbers and page weights 3 numbers, got "
-                    f"{o[0]!r}, {o[2]!r}, {o[1]!r}")
+            return (f"page drift, headroom, explain tau must be numbers, page weights 3 numbers, got "
+                    f"{o[0]!r}, {o[2]!r}, {o[3]!r}, {o[1]!r}")
 
     def calibrate(self, data) -> dict:
         """The false-alarms-per-hour rule on :math:`p_k` over the kernel runs of the window test's
-        calibration (gamma 0: the margin is :math:`p_k` itself), times the headroom, per method."""
+        calibration (gamma 0: the margin is :math:`p_k` itself), times the headroom, per method; with
+        ``explain_tau``, on the innovations weighted by the command-response residuals of the same segments
+        (:meth:`~vids.pipeline.alarms.CalibrationData.response_residuals`)."""
         from vids.pipeline.kernel import O_R, O_RESET
 
         cfg = self._settings(data.settings)
         thresholds = {}
         for method in self.methods:
-            pieces = [page_statistic(out[:, O_R:O_R + 3], out[:, O_RESET] != 0.0, cfg)[keep]
-                      for out, keep in data.kernel_outputs(method)]
+            runs = data.kernel_outputs(method)
+            explain = data.response_residuals(method) if cfg.explain_tau > 0.0 else None
+            pieces = []
+            for j, (out, keep) in enumerate(runs):
+                resets, r = out[:, O_RESET] != 0.0, out[:, O_R:O_R + 3]
+                if explain is not None:
+                    r = explained(r, explain[j], resets, cfg.explain_tau, data.dt)
+                pieces.append(page_statistic(r, resets, cfg)[keep])
             cal = data.rule(pieces)
             data.record[method + "/page"] = cal.to_dict()
             thresholds[method] = float(cfg.headroom * cal.threshold)
         return {"drift": cfg.drift, "weights": [float(w) for w in cfg.weights], "headroom": cfg.headroom,
-                "thresholds": thresholds}
+                "explain_tau": cfg.explain_tau, "thresholds": thresholds}
 
     def problem(self, params) -> str | None:
-        if not isinstance(params, dict) or set(params) != {"drift", "weights", "headroom", "thresholds"}:
-            return f"the Page test takes drift, weights, headroom and thresholds, got {params!r}"
+        keys = {"drift", "weights", "headroom", "thresholds"}
+        if not isinstance(params, dict) or set(params) not in (keys, keys | {"explain_tau"}):
+            return f"the Page test takes drift, weights, headroom, explain_tau and thresholds, got {params!r}"
         w = params["weights"]
         if not isinstance(w, (list, tuple)) or len(w) != 3 or not all(_is_number(v) for v in w):
             return f"page weights must be 3 finite numbers, got {w!r}"
-        if not all(_is_number(params[k]) for k in ("drift", "headroom")):
-            return f"page drift and headroom must be finite numbers, got {params!r}"
+        if not all(_is_number(params[k]) for k in ("drift", "headroom")) or not _is_number(
+                params.get("explain_tau", 0.0)):
+            return f"page drift, headroom and explain tau must be finite numbers, got {params!r}"
         why = _config(params).problem()
         if why is None and not _config(params).enabled:
             why = f"page drift must be positive where the test is on, got {params['drift']!r}"
@@ -281,24 +309,36 @@ class PageTest:
 
     def run(self, model, params, trace, out, evidence):
         h = float(params["thresholds"][evidence.method])
-        stat, alarm = page_alarms(evidence.residuals, evidence.restart if evidence.abstain is None
-                                  else evidence.restart | evidence.abstain, _config(params), h, model.sample_interval)
+        cfg, dt = _config(params), model.sample_interval
+        resets = evidence.restart if evidence.abstain is None else evidence.restart | evidence.abstain
+        r = evidence.residuals
+        if _explains(cfg, evidence.response):
+            r = explained(r, evidence.response, resets, cfg.explain_tau, dt)
+        stat, alarm = page_alarms(r, resets, cfg, h, dt)
         if evidence.abstain is not None:
             stat[evidence.abstain] = 0.0  # abstains: no statistic (the sums restart), no alarm
             alarm[evidence.abstain] = False
         return AlarmResult(alarm, {"page": stat})
 
     def stream(self, model, params, method) -> "PageStream":
-        return PageStream(_config(params), float(params["thresholds"][method]), model.sample_interval)
+        return PageStream(_config(params), float(params["thresholds"][method]), model.sample_interval,
+                          model.response_runner(method) is not None)
 
     def summary(self, params) -> str:
         return "Page CUSUM thresholds h: " + ", ".join(f"{m} {h:.4g}" for m, h in params["thresholds"].items())
 
     def held_out(self, model, params, verdicts, method) -> np.ndarray:
-        """:math:`p_k` of the verdicts' residuals (missing ones count 0), uncapped."""
+        """:math:`p_k` of the verdicts' residuals (missing ones count 0; with ``explain_tau``, the share their
+        ``r_response`` confirms), uncapped."""
+        cfg = _config(params)
         r = verdicts[["r_speed", "r_yaw_rate", "r_accel"]].to_numpy()
         r = np.where(np.isfinite(r), r, 0.0)
-        return page_statistic(r, verdicts["reset"].to_numpy() != 0, _config(params))
+        resets = verdicts["reset"].to_numpy() != 0
+        col = "r_response"
+        if _explains(cfg, verdicts[col].to_numpy(dtype=np.float64) if col in verdicts else None):
+            r = explained(r, verdicts[col].to_numpy(dtype=np.float64), resets, cfg.explain_tau,
+                          model.sample_interval)
+        return page_statistic(r, resets, cfg)
 
     def raised(self, params, method, threshold, cap) -> dict:
         own = float(params["thresholds"][method])
@@ -308,11 +348,14 @@ class PageTest:
 class PageStream:
     """The Page test sample by sample (:func:`page_step`); ``statistic`` is the last :math:`p_k`."""
 
-    def __init__(self, config: PageConfig, threshold: float, dt: float):
+    def __init__(self, config: PageConfig, threshold: float, dt: float, response: bool = False):
         from vids.pipeline.kernel import O_R
 
         self._r = O_R  # the speed and yaw-rate innovations in the kernel's output row
         self._g = np.zeros(ALARM_STATE)
+        self._ex = np.zeros(1)  # the response model's recent normalised residual
+        # the innovation weighted by the response residual, where the model has that test (as in batch)
+        self._alpha_ex = min(dt / config.explain_tau, 1.0) if config.explain_tau > 0.0 and response else 0.0
         self._args = (*(float(w) for w in config.weights), float(config.drift))
         alpha, hold = push_settings(dt)
         self._rule = (float(page_cap(threshold)), float(threshold), alpha, float(hold))
@@ -321,9 +364,12 @@ class PageStream:
     def reset(self) -> None:
         self._g[:] = 0.0
         self._g[3] = 1e9
+        self._ex[0] = 0.0
         self.statistic = 0.0
 
-    def step(self, values, out, restart, abstain, r_accel) -> bool:
+    def step(self, values, out, restart, abstain, r_accel, e_response=np.nan) -> bool:
+        if self._alpha_ex > 0.0:
+            r_accel = explain_step(self._ex, r_accel, e_response, self._alpha_ex, restart or abstain)
         p, alarm = page_alarm_step(self._g, out[self._r], out[self._r + 1], r_accel, *self._args, restart or abstain,
                                    *self._rule)
         self.statistic = 0.0 if abstain else p  # abstains (as in batch): no statistic, no alarm

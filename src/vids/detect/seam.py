@@ -32,12 +32,15 @@ class Evidence:
     ``residuals``: the ``(n, 3)`` innovations ``[speed, yaw_rate, accel]`` the pedal-based tests see (without a
     brake channel, a released pedal's negative acceleration innovation is left out:
     :mod:`vids.detect.unseen_brake`); ``restart``: the filter (re)initialised; ``abstain``: the pedal is not in
-    command (automatic drive, a stop, a gap of the training coverage; None: never)."""
+    command (automatic drive, a stop, a gap of the training coverage; None: never); ``response``: the
+    command-response model's acceleration residual :math:`e` in m/s^2 (:mod:`vids.detect.response`; NaN where
+    that test pauses; None: the model has no such test)."""
 
     method: str
     residuals: np.ndarray
     restart: np.ndarray
     abstain: np.ndarray | None
+    response: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -60,10 +63,12 @@ class AlarmStream(Protocol):
     #: the channels the last alarm blames (:class:`AlarmResult`'s ``suspect``; a stream without it names none)
     suspect: int
 
-    def step(self, values: tuple, out: list, restart: bool, abstain: bool, r_accel: float) -> bool:
+    def step(self, values: tuple, out: list, restart: bool, abstain: bool, r_accel: float,
+             e_response: float = math.nan) -> bool:
         """This sample's alarm: ``values`` = throttle, brake, steer, speed, yaw_rate, accel as read (NaN:
-        missing), ``out`` the kernel's output row, ``restart`` whether the filter (re)initialised, ``abstain``
-        and ``r_accel`` the sample of :class:`Evidence`'s ``abstain`` and acceleration residual."""
+        missing), ``out`` the kernel's output row, ``restart`` whether the filter (re)initialised, ``abstain``,
+        ``r_accel`` and ``e_response`` the sample of :class:`Evidence`'s ``abstain``, acceleration residual and
+        command-response residual."""
         ...
 
     def reset(self) -> None:

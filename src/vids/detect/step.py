@@ -227,7 +227,7 @@ class StepStream:
         self._state[:] = 0.0
         self.suspect = 0
 
-    def step(self, values, out, restart, abstain, r_accel) -> bool:
+    def step(self, values, out, restart, abstain, r_accel, e_response=float("nan")) -> bool:
         code = step_step(self._ring, self._state, values[3], values[5], out[self._x], *self._args, restart)
         self.suspect = SPEED if code == OFFSET else 0
         return code != NONE

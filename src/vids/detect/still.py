@@ -301,6 +301,6 @@ class StillStream:
     def reset(self) -> None:
         self._state[:] = still_state()
 
-    def step(self, values, out, restart, abstain, r_accel) -> bool:
+    def step(self, values, out, restart, abstain, r_accel, e_response=float("nan")) -> bool:
         self.suspect = int(still_alarm(self._state, values[3], values[0], values[5], *self._args, restart))
         return self.suspect != 0

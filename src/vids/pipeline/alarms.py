@@ -61,6 +61,8 @@ class CalibrationData:
     #: method -> ``(out, keep)`` per calibration segment of the window test (:func:`vids.train`): the
     #: kernel's outputs over it and the samples its calibration counts; :meth:`kernel_outputs`
     pieces: Mapping = field(default_factory=dict)
+    #: the attack-free trace of each of those segments, in the same order (:meth:`response_residuals`)
+    piece_traces: list = field(default_factory=list)
 
     def kernel_outputs(self, method: str) -> list[tuple[np.ndarray, np.ndarray]]:
         """``(out, keep)`` for every segment the window test's ``t1`` is calibrated on (training hands them
@@ -68,6 +70,22 @@ class CalibrationData:
         if method not in self.pieces:
             raise ValueError(f"no kernel runs of {method!r} to calibrate on (vids.train hands them over)")
         return self.pieces[method]
+
+    def response_residuals(self, method: str) -> list[np.ndarray] | None:
+        """The command-response model's acceleration residuals :math:`e` over each segment of
+        :meth:`kernel_outputs` (at the filter's speed, restarting where the filter does, as
+        :func:`vids.pipeline.verdicts.response_test` runs it), or None where the model has no such test."""
+        from vids.pipeline import kernel as K
+        from vids.pipeline.response import response_samples
+
+        if self.model.response_runner(method) is None:
+            return None
+        out = []
+        for (run, _), tr in zip(self.kernel_outputs(method), self.piece_traces):
+            runner = self.model.response_runner(method)
+            samples = response_samples(tr, "accel", runner.model.command, speed=run[:, K.O_X])
+            out.append(runner.run(samples, run[:, K.O_RESET] != 0.0)[:, 0])
+        return out
 
     def segments(self, warmup_s: float, least: int = 0) -> Iterator[tuple[pd.DataFrame, np.ndarray, int]]:
         """``(segment, resets, warm)`` for every attack-free contiguous stretch longer than the warm-up:

@@ -246,15 +246,10 @@ class Monitor:
             abstain = self._gap.step(values[0], values[1], o[K.O_X]) or abstain
         if abstain:
             alarm = False  # the pedal is not in command: the pedal-based tests abstain and restart
-        named = 0
-        for stream in self._alarm_streams:  # the alarm tests (vids.pipeline.alarms), as in batch
-            if stream.step(values, o, restart, abstain, r_page):
-                alarm = True
-                named |= getattr(stream, "suspect", 0)
-        page = 0.0 if self._page is None else self._page.statistic
         response = 0.0
-        s_response = z_response = _NAN
-        if self._response is not None:
+        s_response = z_response = e_response = _NAN
+        res = None
+        if self._response is not None:  # first: the Page test reads its residual (as in batch)
             gear = g("gear", _NAN)
             a, b = values[0], values[1]
             if self._response_column is not None:  # the response model runs on the drivetrain's torque
@@ -268,13 +263,19 @@ class Monitor:
             res = self._response.step(a, b, values[2], o[K.O_X], values[5],
                                       _NAN if gear is None else float(gear), restart, pause)
             alarm = alarm or float(res[4]) != 0.0 or float(res[6]) != 0.0 or float(res[8]) != 0.0
-            if self._joint is not None:  # both models part of the way at once (as in batch)
-                stats, cfg = self._joint_stats, self._joint
-                stats[0], stats[1], stats[2], stats[3] = page, res[3], res[5], res[7]
-                alarm = joint_step(self._joint_state, stats, cfg.thresholds, cfg.level, cfg.hold,
-                                   pause or abstain) or alarm
             response = float(res[3])
-            s_response, z_response = float(res[1]), float(res[2])
+            s_response, z_response, e_response = float(res[1]), float(res[2]), float(res[0])
+        named = 0
+        for stream in self._alarm_streams:  # the alarm tests (vids.pipeline.alarms), as in batch
+            if stream.step(values, o, restart, abstain, r_page, e_response):
+                alarm = True
+                named |= getattr(stream, "suspect", 0)
+        page = 0.0 if self._page is None else self._page.statistic
+        if res is not None and self._joint is not None:  # both models part of the way at once (as in batch)
+            stats, cfg = self._joint_stats, self._joint
+            stats[0], stats[1], stats[2], stats[3] = page, res[3], res[5], res[7]
+            alarm = joint_step(self._joint_state, stats, cfg.thresholds, cfg.level, cfg.hold,
+                               pause or abstain) or alarm
         longitudinal = alarm  # every test so far: the pedals and the acceleration (as in batch)
         code = suspect_from_row(self._iso_ring, self._iso_state, bool(alarm), self._out, _ROW_OFFSETS, values[3],
                                 values[5], s_response, z_response, self.model.sample_interval, self._iso_window,

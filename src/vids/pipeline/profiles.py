@@ -34,7 +34,10 @@ A profile is a named set of training keywords; keywords given to
   * a second test, a two-sided Page CUSUM on the acceleration residual with
     drift 0.2 m/s^2 (:mod:`vids.detect.page`), calibrated by the same rule: a
     blocked pedal keeps the residual on one side for the whole pulse, which the
-    short window cannot tell from a gear shift at 1 false alarm per hour;
+    short window cannot tell from a gear shift at 1 false alarm per hour; it counts only
+    the share of that residual the command-response model confirms (``page_explain_tau``
+    0.2 s: a launch the 5-input MLP under-predicts is not evidence), headroom 4
+    (docs/results.md, "Round 19");
   * the command-response test (:mod:`vids.pipeline.response`): acceleration predicted from
     the commands of the last second and the speed, never from the measured acceleration (the gear
     only with ``response_gear=True``: as an input it made the model confident in gear-and-command
@@ -115,6 +118,7 @@ PROFILES: dict[str, Profile] = {
                           "window_s": 0.1, "gamma": 0.0, "w1": (0.5, 0.01, 1.0), "w2": W_R2,
                           "adapt": True, "adapt_learning_rate": 1e-4, "gate": (8.0, 8.0, 0.0), "gate_release": 2.5,
                           "page": True, "page_drift": 0.2, "page_weights": (0.0, 0.0, 1.0),
+                          "page_explain_tau": 0.2, "page_headroom": 4.0,
                           "response": True, "response_cross_fit": False, "cross_calibrate": True,
                           "kinematic": True, "lateral": True, "stuck": True, "step": True, "drop": True, "still": True, "automatic": True, "blocked": True, "joint": True,
                           "standstill": True, "unseen_brake": True, "coverage_abstain": True,

@@ -19,10 +19,11 @@ KINEMATIC_HEADROOM = 1.5
 
 
 def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, say=lambda msg: None,
-                       kernel_runs=None):
+                       kernel_runs=None, piece_traces=()):
     """``model`` with the tests that ``settings`` switch on calibrated on the attack-free ``loaded`` drives;
     their calibration records go into ``calibration``.  ``kernel_runs``: the window test's calibration runs
-    per method (:meth:`vids.pipeline.alarms.CalibrationData.kernel_outputs`)."""
+    per method (:meth:`vids.pipeline.alarms.CalibrationData.kernel_outputs`), over the traces
+    ``piece_traces``."""
     headroom = float(settings.get("kinematic_headroom", KINEMATIC_HEADROOM))
     if settings.get("kinematic"):
         model = _with_kinematic_test(model, loaded, dt, det_cfg, headroom, calibration)
@@ -48,7 +49,7 @@ def with_reading_tests(model, loaded, dt, det_cfg, settings, calibration: dict, 
     for name, test in ALARM_TESTS.items():  # the tests behind the alarm-test seam, where the profile has them on
         if test.wanted(settings):
             data = CalibrationData(model, [tr for _, tr in loaded], dt, det_cfg, calibration, settings,
-                                   dict(kernel_runs or {}))
+                                   dict(kernel_runs or {}), list(piece_traces))
             params = dict(test.calibrate(data))
             model = replace(model, alarm_tests={**model.alarm_tests, name: params})
             say(test.summary(params))

@@ -354,7 +354,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
 
     thresholds, calibration, kernel_runs = {}, {}, {}
     for method in METHODS:
-        runs = _calibration_runs(model, method, loaded, pairs, masks, dt, det_cfg.calibration_data)
+        runs, piece_traces = _calibration_runs(model, method, loaded, pairs, masks, dt, det_cfg.calibration_data)
         s1, s2 = [out[keep, K.O_S1] for out, keep in runs], [out[keep, K.O_S2] for out, keep in runs]
         cal = calibrate(s1, s2, det_cfg.gamma, dt, det_cfg.false_alarms_per_hour, det_cfg.false_alarm_rate)
         thresholds[method] = cal.threshold
@@ -362,7 +362,7 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
         kernel_runs[method] = runs  # the alarm tests calibrated on the same kernel runs (Page) take them
     model = with_response_tests(model, loaded, dt, max_gap, channels, groups["response"], det_cfg, settings,
                                 calibration, seed, say)
-    model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say, kernel_runs)
+    model = with_reading_tests(model, loaded, dt, det_cfg, settings, calibration, say, kernel_runs, piece_traces)
     calib_n = cal.samples
     target = (f"false-alarm rate {det_cfg.false_alarm_rate:g} per sample" if det_cfg.false_alarm_rate is not None
               else f"{det_cfg.false_alarms_per_hour:g} false alarm(s) per hour")
@@ -395,14 +395,15 @@ def train(traces, seed: int = 0, progress: bool = False, profile: str = DEFAULT_
 
 
 def _calibration_runs(model: Model, method: str, loaded, pairs, masks, dt, data: str):
-    """``(out, keep)`` per attack-free segment: the kernel run over it and the samples the calibration counts.
+    """``(out, keep)`` per attack-free segment: the kernel run over it and the samples the calibration counts,
+    and the segments' traces (the same for every method).
 
     ``data="all"``: every sample after the first :data:`WARMUP_S` of the segment;
     ``"held_out"``: the validation rows (the segment's last 20 %) only.  One piece per segment: excursions
     never run across segments."""
     cfg, mats = model.kernel_config(method, threshold=0.0)
     warmup = max(int(round(WARMUP_S / dt)), model.detector.window)
-    runs = []
+    runs, traces = [], []
     for (name, tr), p, m in zip(loaded, pairs, masks):
         seg = segments(tr, dt)
         for s in np.unique(p.segment):
@@ -414,6 +415,7 @@ def _calibration_runs(model: Model, method: str, loaded, pairs, masks, dt, data:
             keep = rows >= val_rows.min() if data == "held_out" else np.arange(len(rows)) >= warmup
             if keep.any():
                 runs.append((out, keep))
+                traces.append(tr.iloc[rows])
     if not runs:
         raise InputError("no attack-free samples to calibrate the thresholds on")
-    return runs
+    return runs, traces

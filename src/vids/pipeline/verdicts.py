@@ -51,23 +51,24 @@ def verdicts(model, trace: pd.DataFrame, out: np.ndarray, method: str = DEFAULT_
         abstain = gap if abstain is None else (abstain | gap)
     if abstain is not None:  # the pedal is not in command: the pedal-based tests abstain and restart
         table["alarm"] = (table["alarm"].to_numpy() & ~abstain).astype(np.int8)
-    evidence = Evidence(method, r_page, restart, abstain)
-    at = table.columns.get_loc("bridged") + 1
-    named = np.zeros(len(out), dtype=np.int64)  # the channels the tests that name them blame (OR of them)
-    for name, test, params in active(model, method):  # the alarm tests (vids.pipeline.alarms): Page, step
-        res = test.run(model, params, trace, out, evidence)
-        if res.suspect is not None:
-            named |= np.where(res.alarm, np.asarray(res.suspect, dtype=np.int64), 0)
-        for col, values in {**res.columns, name + "_alarm": res.alarm.astype(np.int8)}.items():
-            table.insert(at, col, values)
-            at += 1
-        table["alarm"] = (table["alarm"].to_numpy() | res.alarm).astype(np.int8)
     # a model driven by the motor torque sees the cruise control's torque: it pauses at stops only
     pause = stop if model.response_column is not None else abstain
     last = model.last_metres(trace, out[:, K.O_X], method)  # the last metres of any stop
     if last is not None:
         pause = last if pause is None else (pause | last)
+    # the command-response test runs first: the Page test reads its residual (its columns go at the end)
     res = response_test(model, table, trace, out, method, "response", pause)
+    evidence = Evidence(method, r_page, restart, abstain, None if res is None else res[:, 0])
+    at = table.columns.get_loc("bridged") + 1
+    named = np.zeros(len(out), dtype=np.int64)  # the channels the tests that name them blame (OR of them)
+    for name, test, params in active(model, method):  # the alarm tests (vids.pipeline.alarms): Page, step
+        got = test.run(model, params, trace, out, evidence)
+        if got.suspect is not None:
+            named |= np.where(got.alarm, np.asarray(got.suspect, dtype=np.int64), 0)
+        for col, values in {**got.columns, name + "_alarm": got.alarm.astype(np.int8)}.items():
+            table.insert(at, col, values)
+            at += 1
+        table["alarm"] = (table["alarm"].to_numpy() | got.alarm).astype(np.int8)
     s_response, z_response = (res[:, 1], res[:, 2]) if res is not None else (np.full(len(out), np.nan),) * 2
     if res is not None:
         held = [m for m in (pause, abstain) if m is not None]  # the pedals not in command, as the stream has it
@@ -115,7 +116,7 @@ def response_test(model, table, trace, out, method: str, name: str, pause=None):
     does not enter); add its ``r_<name>``, ``<name>``, ``<name>_alarm`` columns and OR its alarm in.
     Where ``pause`` (automatic drive, a stop) holds, the test abstains (its state waits): the pedals are not
     in command.
-    Returns its ``(n, 5)`` outputs, or None when the model has no such test."""
+    Returns its ``(n, 9)`` outputs, or None when the model has no such test."""
     lateral = name == "lateral"
     runner = model.response_runner(method, lateral=lateral)
     if runner is None:
