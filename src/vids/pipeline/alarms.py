@@ -18,9 +18,10 @@ per sample, whether it alarms.  Registering it in :data:`ALARM_TESTS` is all tha
   the ``stream`` it returns sample by sample (a test shows the two agree bit for bit);
 * ``alarm`` is the OR of every test's alarm, and the suspect rule (:mod:`vids.detect.isolate`) sees it.
 
-The tests run in the order of the registry, before the command-response tests and the suspect rule
-(docs/design.md, "Verdicts").  What changes other tests' inputs (the abstain masks, the unseen brake, the
-suspect codes) is wired in :mod:`vids.pipeline.verdicts` by hand.  The window CUSUM stays inside the fused
+The tests run in the order of the registry, after the command-response test (whose residual :class:`Evidence`
+hands them: the Page test reads it) and before the joint, lateral and suspect rules (docs/design.md, "Verdicts").
+What changes other tests' inputs (the abstain masks, the unseen brake, the suspect codes) is wired in
+:mod:`vids.pipeline.verdicts` by hand.  The window CUSUM stays inside the fused
 kernel (:mod:`vids.pipeline.kernel`): its statistic is computed in the same loop as the filter step.
 
 >>> list(ALARM_TESTS)

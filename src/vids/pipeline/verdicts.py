@@ -7,9 +7,10 @@ One step after the kernel, shared by :meth:`vids.pipeline.model.Model.detect` an
 window and Page tests; automatic drive (:mod:`vids.detect.automatic`), coming to a stop
 (:mod:`vids.detect.standstill`) and a pedal in a gap of the training coverage (:mod:`vids.model.coverage`)
 mask the window test, restart the Page
-test and pause the command-response test; the alarm tests of :mod:`vids.pipeline.alarms` (the Page CUSUM on
-the acceleration innovation, :mod:`vids.detect.page`; the step test, :mod:`vids.detect.step`); the
-command-response and lateral tests (:mod:`vids.pipeline.response`); the suspect rule with the kinematic test
+test and pause the command-response test; the command-response test (:mod:`vids.pipeline.response`); the
+alarm tests of :mod:`vids.pipeline.alarms` (the Page CUSUM on the acceleration innovation, or on the share of it
+the command-response residual confirms, :mod:`vids.detect.page`; the step test, :mod:`vids.detect.step`); the
+joint test; the lateral test; the suspect rule with the kinematic test
 (:mod:`vids.detect.isolate`); the stuck-reading test (:mod:`vids.detect.stuck`), whose channel
 overrides the rule's.  Each test adds its ``<test>_alarm`` column (docs/design.md, "Verdicts").
 """
