@@ -88,8 +88,8 @@ class PageConfig:
     drift: float = 0.0
     weights: tuple = (0.0, 0.0, 1.0)
     headroom: float = 3.0
-    #: :math:`\tau_e` (s) of the command-response residual's level that weighs the acceleration innovation
-    #: (module docstring); 0: the innovation as it is
+    #: :math:`\tau_e` (s) of the command-response residual's level whose share of the acceleration innovation
+    #: the sums read (:mod:`vids.detect.confirm`); 0: the innovation as it is
     explain_tau: float = 0.0
 
     @property
@@ -220,7 +220,7 @@ def _config(params) -> PageConfig:
 
 
 def _explains(cfg: PageConfig, response) -> bool:
-    """Whether the acceleration input is weighted by the command-response residuals."""
+    """Whether the acceleration input is the share the command-response residuals ``response`` confirm."""
     return cfg.explain_tau > 0.0 and response is not None
 
 
@@ -267,8 +267,8 @@ class PageTest:
     def calibrate(self, data) -> dict:
         """The false-alarms-per-hour rule on :math:`p_k` over the kernel runs of the window test's
         calibration (gamma 0: the margin is :math:`p_k` itself), times the headroom, per method; with
-        ``explain_tau``, on the innovations weighted by the command-response residuals of the same segments
-        (:meth:`~vids.pipeline.alarms.CalibrationData.response_residuals`)."""
+        ``explain_tau``, on the share of the innovations the command-response residuals of the same segments
+        confirm (:meth:`~vids.pipeline.alarms.CalibrationData.response_residuals`)."""
         from vids.pipeline.kernel import O_R, O_RESET
 
         cfg = self._settings(data.settings)
@@ -334,10 +334,9 @@ class PageTest:
         r = verdicts[["r_speed", "r_yaw_rate", "r_accel"]].to_numpy()
         r = np.where(np.isfinite(r), r, 0.0)
         resets = verdicts["reset"].to_numpy() != 0
-        col = "r_response"
-        if _explains(cfg, verdicts[col].to_numpy(dtype=np.float64) if col in verdicts else None):
-            r = explained(r, verdicts[col].to_numpy(dtype=np.float64), resets, cfg.explain_tau,
-                          model.sample_interval)
+        e = verdicts["r_response"].to_numpy(dtype=np.float64) if "r_response" in verdicts else None
+        if _explains(cfg, e):
+            r = explained(r, e, resets, cfg.explain_tau, model.sample_interval)
         return page_statistic(r, resets, cfg)
 
     def raised(self, params, method, threshold, cap) -> dict:
@@ -353,8 +352,8 @@ class PageStream:
 
         self._r = O_R  # the speed and yaw-rate innovations in the kernel's output row
         self._g = np.zeros(ALARM_STATE)
-        self._ex = np.zeros(1)  # the response model's recent normalised residual
-        # the innovation weighted by the response residual, where the model has that test (as in batch)
+        self._ex = np.zeros(1)  # the command-response residual's recent level (m/s^2)
+        # the share of the innovation that residual confirms, where the model has that test (as in batch)
         self._alpha_ex = min(dt / config.explain_tau, 1.0) if config.explain_tau > 0.0 and response else 0.0
         self._args = (*(float(w) for w in config.weights), float(config.drift))
         alpha, hold = push_settings(dt)

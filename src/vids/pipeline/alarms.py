@@ -79,11 +79,11 @@ class CalibrationData:
         from vids.pipeline import kernel as K
         from vids.pipeline.response import response_samples
 
-        if self.model.response_runner(method) is None:
-            return None
         out = []
         for (run, _), tr in zip(self.kernel_outputs(method), self.piece_traces):
-            runner = self.model.response_runner(method)
+            runner = self.model.response_runner(method)  # a fresh state per segment
+            if runner is None:
+                return None
             samples = response_samples(tr, "accel", runner.model.command, speed=run[:, K.O_X])
             out.append(runner.run(samples, run[:, K.O_RESET] != 0.0)[:, 0])
         return out
